@@ -1,7 +1,7 @@
 """Table III of the paper against the simulated paper study (docs/consistency.md).
 
 The study is the cached one of the benchmarks: ``bench._paper_study.paper_study(jobs=2)`` makes
-it under ``.cache/bench/paper-15`` (the paper protocol, the 15 default participants; about 15
+it under ``.cache/bench/paper-15`` (the paper protocol, the 15 default participants; about 5
 minutes on two free cores) or reuses it while the paper protocol is unchanged. The simulated
 learner is built from the hypotheses the paper's ordering rests on, so this is a consistency
 check of the simulator, not evidence about people.
