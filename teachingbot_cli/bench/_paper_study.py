@@ -3,8 +3,10 @@
 Producing it takes minutes, so benchmarks that need a whole study (analysis, the study itself)
 share one: :func:`paper_study` returns ``<cache>/bench/paper-15/<protocol name>``, holding one
 session folder per participant of ``participants/``. It is reused when every session is
-complete and was run under the current paper protocol (same digest); sessions that are
-unfinished are resumed, sessions of another protocol are deleted and run again. Sessions are
+complete and was run under the current paper protocol (same digest) by the current code and
+participants (same :func:`source_digest`); sessions that are unfinished are resumed, sessions of
+another protocol are deleted and run again, and a change of code or participants makes the whole
+study again. Sessions are
 run from a copy of ``protocols/paper.toml`` taken when the making starts, so one study never
 mixes protocols when the file is edited meanwhile. Not a benchmark itself (the underscore keeps
 ``tb bench`` from running it).
@@ -13,6 +15,7 @@ mixes protocols when the file is edited meanwhile. Not a benchmark itself (the u
 from __future__ import annotations
 
 import fcntl
+import hashlib
 import json
 import shutil
 import time
@@ -25,6 +28,29 @@ from teachingbot_cli.errors import TBError
 from teachingbot_cli.paths import PARTICIPANTS_DIR, PROTOCOLS_DIR, cache_dir
 
 PROTOCOL = PROTOCOLS_DIR / "paper.toml"
+PACKAGE_DIR = Path(__file__).resolve().parents[1]
+SOURCE_FILE = "source.json"
+READ_ONLY = ("analysis", "bench", "cli")
+"""Packages that only read a study (or measure it): their changes do not stale the cache."""
+
+
+def source_digest() -> str:
+    """Digest of what makes a session's results: the package's code (but the packages that only
+    read studies) and the participant and population files. The protocol has its own digest."""
+    h = hashlib.sha256()
+    files = [f for f in sorted(PACKAGE_DIR.rglob("*")) if f.suffix in (".py", ".xml", ".toml")
+             and f.relative_to(PACKAGE_DIR).parts[0] not in READ_ONLY]
+    files += sorted(PARTICIPANTS_DIR.glob("*.toml"))
+    for f in files:
+        h.update(f.relative_to(PACKAGE_DIR.parent).as_posix().encode() + b"\0" + f.read_bytes())
+    return h.hexdigest()[:16]
+
+
+def _source_matches(folder: Path, digest: str) -> bool:
+    try:
+        return json.loads((folder / SOURCE_FILE).read_text(encoding="utf-8"))["digest"] == digest
+    except (OSError, ValueError, KeyError, TypeError):
+        return False
 
 
 def study_root() -> Path:
@@ -64,8 +90,10 @@ def status(jobs: int = 2) -> dict[str, Any]:
     protocol = load_protocol(PROTOCOL)
     ids = [p.id for p in load_participants(PARTICIPANTS_DIR, warn=False)]
     folder = study_root() / protocol.protocol.name
-    return {"folder": str(folder), "digest": protocol.digest(),
-            "sessions": _state(folder, ids, protocol.digest())}
+    state = _state(folder, ids, protocol.digest())
+    if not _source_matches(folder, source_digest()):
+        state = {pid: "stale" if (folder / pid).exists() else "missing" for pid in ids}
+    return {"folder": str(folder), "digest": protocol.digest(), "sessions": state}
 
 
 def paper_study(jobs: int = 2, progress: Callable[[dict[str, Any]], None] | None = None,
@@ -97,8 +125,11 @@ def _make(jobs: int, progress, info: dict[str, Any] | None) -> Path:
     ids = [load_participant(p, warn=False).id for p in paths]
     folder = root / protocol.protocol.name
     state = _state(folder, ids, digest)
+    source = source_digest()
+    if not _source_matches(folder, source):  # other code or participants: nothing is reusable
+        state = {pid: "stale" if (folder / pid).exists() else "missing" for pid in ids}
     for pid, s in state.items():
-        if s == "stale":  # made by this helper under another protocol: run it again
+        if s == "stale":  # made under another protocol, code or participants: run it again
             shutil.rmtree(folder / pid)
     t0 = time.monotonic()
     if any(s != "complete" for s in state.values()):
@@ -112,6 +143,8 @@ def _make(jobs: int, progress, info: dict[str, Any] | None) -> Path:
                               factory=FACTORY)
         todo = [j for j, pid in zip(jobs_list, ids, strict=True) if state[pid] != "complete"]
         (folder / "made.json").unlink(missing_ok=True)  # it described another making
+        folder.mkdir(parents=True, exist_ok=True)
+        atomic_write_text(folder / SOURCE_FILE, json.dumps({"digest": source}) + "\n")
         run_study(todo, jobs, progress)
         if len(todo) == len(ids):  # a whole study in one go: keep its wall time for the benchmark
             (folder / "made.json").write_text(json.dumps({
