@@ -267,7 +267,7 @@ def _turn_deg(incoming: np.ndarray, outgoing: np.ndarray) -> float:
 
 def straighten_ends(graph: SkeletonGraph, path: np.ndarray, radius: np.ndarray,
                     foot_ratio: float = 2.0, min_turn_deg: float = 30.0,
-                    stub_ratio: float = 0.6) -> np.ndarray:
+                    sibling_ratio: float = 0.6) -> np.ndarray:
     """Replace a short sharp end turn of the longest path by the straight branch beside it.
 
     At a blunt stroke end the brush leaves a small "foot" (e.g. the bottom of 横折 in 日):
@@ -275,7 +275,7 @@ def straighten_ends(graph: SkeletonGraph, path: np.ndarray, radius: np.ndarray,
     is longer — often the foot, which bends away by ~90°. A real hook (钩) is longer than twice
     the local half-width ``r_J`` at the fork, a foot is not. So an end branch of length
     ``ℓ_a ≤ foot_ratio·r_J`` that turns at least ``min_turn_deg`` more than a sibling branch of
-    length ``≥ stub_ratio·ℓ_a`` is swapped for that sibling. ``radius`` is the distance
+    length ``≥ sibling_ratio·ℓ_a`` is swapped for that sibling. ``radius`` is the distance
     transform of the stroke mask (px).
     """
     from scipy.sparse.csgraph import dijkstra
@@ -299,13 +299,13 @@ def straighten_ends(graph: SkeletonGraph, path: np.ndarray, radius: np.ndarray,
             jp = position[int(q[jq])]
             r_j = float(radius[tuple(graph.rc[q[jq]])])
             tip = uv[path[:jp + 1]][::-1]  # J → a
-            stub = uv[q[jq:]]  # J → e
-            la, le = polyline_length(tip), polyline_length(stub)
-            if la <= 0 or la > foot_ratio * r_j or le < stub_ratio * la:
+            sibling = uv[q[jq:]]  # J → e
+            la, le = polyline_length(tip), polyline_length(sibling)
+            if la <= 0 or la > foot_ratio * r_j or le < sibling_ratio * la:
                 continue
             inward = heading(uv[path[jp:]], 2 * r_j)
             turn_a = _turn_deg(inward, heading(tip, min(la, 2 * r_j)))
-            turn_e = _turn_deg(inward, heading(stub, min(le, 2 * r_j)))
+            turn_e = _turn_deg(inward, heading(sibling, min(le, 2 * r_j)))
             if turn_a - turn_e >= min_turn_deg and (best is None or turn_e < best[0]):
                 best = (turn_e, q[::-1])
         if best is not None:
