@@ -2,9 +2,9 @@
 
 The study is the cached one of the benchmarks: ``bench._paper_study.paper_study(jobs=2)`` makes
 it under ``.cache/bench/paper-15`` (the paper protocol, the 15 default participants; about 5
-minutes on two free cores) or reuses it while the paper protocol is unchanged. The simulated
-learner is built from the hypotheses the paper's ordering rests on, so this is a consistency
-check of the simulator, not evidence about people.
+minutes on two free cores) or reuses it while the protocol, code and participants are
+unchanged. The simulated learner is built from the hypotheses the paper's ordering rests on,
+so this is a consistency check of the simulator, not evidence about people.
 
 What the simulation gives, and these tests keep: guided practice (RGW and TeachingBot)
 improves M1 and M2 more than font copy. What it does not give — the paper's TeachingBot >
@@ -17,35 +17,9 @@ If the ordering starts to appear, the strict xfail fails and the document must b
 
 from __future__ import annotations
 
-import json
-
 import pytest
 
 pytestmark = [pytest.mark.slow, pytest.mark.timeout(3600)]
-
-
-def _made_by_this_learner(folder) -> list[str]:
-    """Sessions whose simulated learner differs from the current one (format or parameters)."""
-    from teachingbot_cli.learner.learner import SNAPSHOT_FORMAT, SimulatedLearner
-    from teachingbot_cli.paths import PARTICIPANTS_DIR
-    from teachingbot_cli.study.participants import load_participant
-
-    protocol, stale = _paper(), []
-    for manifest in sorted(folder.glob("*/manifest.json")):
-        doc = json.loads(manifest.read_text(encoding="utf-8"))
-        snap = doc.get("source_snapshot") or {}
-        part = load_participant(PARTICIPANTS_DIR / f"{doc['participant']['id']}.toml", warn=False)
-        learner = SimulatedLearner.from_participant(part, protocol)
-        if snap.get("format") != SNAPSHOT_FORMAT or snap.get("params") != learner.params_digest():
-            stale.append(part.id)
-    return stale
-
-
-def _paper():
-    from teachingbot_cli.paths import PROTOCOLS_DIR
-    from teachingbot_cli.study.protocol import load_protocol
-
-    return load_protocol(PROTOCOLS_DIR / "paper.toml")
 
 
 @pytest.fixture(scope="module")
@@ -53,11 +27,7 @@ def study():
     from teachingbot_cli.analysis.results import analyse
     from teachingbot_cli.bench._paper_study import paper_study
 
-    folder = paper_study(jobs=2)
-    stale = _made_by_this_learner(folder)
-    if stale:
-        pytest.fail(f"the cached study {folder} was made by another version of the simulated "
-                    f"learner ({', '.join(stale)}): delete it and run again")
+    folder = paper_study(jobs=2)  # made again whenever the code, participants or protocol changed
     doc = analyse([folder], jobs=2).to_json()
     table = {row["method"]: row for row in doc["table3"]}
     tests = {(t["metric"], t["a"], t["b"]): t for t in doc["tests"]["results"]}
