@@ -69,6 +69,14 @@ app = typer.Typer(
 )
 
 
+def _print_version(value: bool) -> None:
+    if value:
+        from teachingbot_cli import __version__
+
+        typer.echo(f"tb (teachingbot) {__version__}")
+        raise typer.Exit()
+
+
 @app.callback()
 def _root(
     data: str | None = typer.Option(
@@ -77,6 +85,10 @@ def _root(
         envvar="TB_CHARACTER_DATA",
         help="character data: a hanzi-writer-data tarball, a Make Me a Hanzi graphics.txt "
         "or a folder of <char>.json (default: the fetched tarball)",
+    ),
+    version: bool = typer.Option(
+        False, "--version", callback=_print_version, is_eager=True,
+        help="print the version (sessions record it in their manifest) and exit",
     ),
 ) -> None:
     """TeachingBot: teach Chinese handwriting with a Franka FR3, and run the study around it."""
