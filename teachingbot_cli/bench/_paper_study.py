@@ -58,12 +58,14 @@ def study_root() -> Path:
     return cache_dir() / "bench" / "paper-15"
 
 
-def _state(folder: Path, ids: list[str], digest: str) -> dict[str, str]:
+def _state(folder: Path, ids: list[str], digest: str, source: str) -> dict[str, str]:
     """Per participant: ``complete``, ``resume`` (same protocol, unfinished), ``stale``
-    (another protocol or an unreadable manifest) or ``missing``."""
+    (another protocol, code or participants, or an unreadable manifest) or ``missing``."""
     from teachingbot_cli.errors import DataError
     from teachingbot_cli.record.manifest import load_manifest
 
+    if not _source_matches(folder, source):  # other code or participants: nothing is reusable
+        return {pid: "stale" if (folder / pid).exists() else "missing" for pid in ids}
     out = {}
     for pid in ids:
         session = folder / pid
@@ -90,9 +92,7 @@ def status(jobs: int = 2) -> dict[str, Any]:
     protocol = load_protocol(PROTOCOL)
     ids = [p.id for p in load_participants(PARTICIPANTS_DIR, warn=False)]
     folder = study_root() / protocol.protocol.name
-    state = _state(folder, ids, protocol.digest())
-    if not _source_matches(folder, source_digest()):
-        state = {pid: "stale" if (folder / pid).exists() else "missing" for pid in ids}
+    state = _state(folder, ids, protocol.digest(), source_digest())
     return {"folder": str(folder), "digest": protocol.digest(), "sessions": state}
 
 
@@ -124,10 +124,8 @@ def _make(jobs: int, progress, info: dict[str, Any] | None) -> Path:
     paths = participant_files(PARTICIPANTS_DIR)
     ids = [load_participant(p, warn=False).id for p in paths]
     folder = root / protocol.protocol.name
-    state = _state(folder, ids, digest)
     source = source_digest()
-    if not _source_matches(folder, source):  # other code or participants: nothing is reusable
-        state = {pid: "stale" if (folder / pid).exists() else "missing" for pid in ids}
+    state = _state(folder, ids, digest, source)
     for pid, s in state.items():
         if s == "stale":  # made under another protocol, code or participants: run it again
             shutil.rmtree(folder / pid)
