@@ -156,18 +156,12 @@ def _samples(rows: np.ndarray, schema_data: bytes | None) -> dict[str, np.ndarra
     for name in framing:
         if not np.all(rec[name] == rec[name][0]):
             raise ValueError("control samples change layout")
-    out: dict[str, np.ndarray] = {}
     for f in layout.fields:
-        col = rec[f.name]
-        if f.kind == "double":
-            out[f.name] = np.ascontiguousarray(col, dtype=np.float64)
-        elif f.kind == "int":
-            out[f.name] = np.ascontiguousarray(col, dtype=np.int32)
-        else:
-            if np.any(col > 1):
-                raise ValueError(f"control samples: {f.name} is not a bool")
-            out[f.name] = col.astype(bool)
-        if out[f.name][:1].tobytes() != np.asarray(first[f.name], out[f.name].dtype).tobytes():
+        if f.kind == "bool" and np.any(rec[f.name] > 1):
+            raise ValueError(f"control samples: {f.name} is not a bool")
+    out = sample_codec.columns(rec, layout)
+    for name, col in out.items():
+        if col[:1].tobytes() != np.asarray(first[name], col.dtype).tobytes():
             raise ValueError("control samples: the fixed layout does not fit")
     return out
 

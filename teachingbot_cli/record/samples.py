@@ -278,6 +278,12 @@ def _decode_fixed(payloads: Sequence[bytes], layout: Layout) -> dict[str, np.nda
             return None
         if f.kind == "bool" and np.any(rec[f.name] > 1):
             return None
+    return columns(rec, layout)
+
+
+def columns(rec: np.ndarray, layout: Layout) -> dict[str, np.ndarray]:
+    """Each field of records read through ``layout.dtype`` as its own contiguous array
+    (double → float64, int → int32, bool → bool); the records are assumed checked."""
     out = {}
     for f in layout.fields:
         col = rec[f.name]
