@@ -144,7 +144,28 @@ W_SIZE = 77
 RUNNING, STOPPING, DONE = 0, 1, 2
 """Return codes of a tick: normal, in a safe stop, finished (stop ramp and hold done)."""
 
+_ZERO3 = np.zeros(3)
+"""Reference velocity, stiffness and damping logged while a stop fades (read-only constant)."""
+
+
 # ----------------------------------------------------------------------------- compiled parts
+@njit(cache=True)
+def _log_row(log, t, x, vel, xd, vd, kd, bd, fhat, tau, mode):
+    """One row of the 1 kHz log, in the L_* column layout (mode 0 law, 1 stopping, 2 fading)."""
+    log[L_T] = t
+    for a in range(3):
+        log[L_X + a] = x[a]
+        log[L_V + a] = vel[a]
+        log[L_XD + a] = xd[a]
+        log[L_VD + a] = vd[a]
+        log[L_K + a] = kd[a]
+        log[L_B + a] = bd[a]
+        log[L_F + a] = fhat[a]
+    for i in range(tau.shape[0]):
+        log[L_TAU + i] = tau[i]
+    log[L_MODE] = mode
+
+
 @njit(cache=True)
 def _cholesky6(jac, lam2, L):
     """L Lᵀ = J Jᵀ + λ² I (6×6), L stored row-major in ``L`` (36)."""
@@ -240,18 +261,8 @@ def tick(k, s, ref, p, mem, events, logs, tau, w):
         sf.rate_limit(tau, tau_prev, step)
         for i in range(n):
             tau_prev[i] = tau[i]
-        log[L_T] = k * dt
-        for a in range(3):
-            log[L_X + a] = x[a]
-            log[L_V + a] = vel[a]
-            log[L_XD + a] = mem[M_XSTOP + a]
-            log[L_VD + a] = 0.0
-            log[L_K + a] = 0.0
-            log[L_B + a] = 0.0
-            log[L_F + a] = mem[M_FHAT + a]
-        for i in range(n):
-            log[L_TAU + i] = tau[i]
-        log[L_MODE] = 2.0
+        _log_row(log, k * dt, x, vel, mem[M_XSTOP:M_XSTOP + 3], _ZERO3, _ZERO3, _ZERO3,
+                 mem[M_FHAT:M_FHAT + 3], tau, 2.0)
         return DONE if since >= p[P_RAMP_TICKS] + p[P_HOLD_TICKS] else STOPPING
 
     # ---- first tick: hold the pen orientation it starts with; q̇ history for q̈
@@ -423,19 +434,8 @@ def tick(k, s, ref, p, mem, events, logs, tau, w):
     for i in range(n):
         tau_prev[i] = tau[i]
 
-    # ---- log row
-    log[L_T] = k * dt
-    for a in range(3):
-        log[L_X + a] = x[a]
-        log[L_V + a] = vel[a]
-        log[L_XD + a] = xd[a]
-        log[L_VD + a] = vd[a]
-        log[L_K + a] = kd[a]
-        log[L_B + a] = bd[a]
-        log[L_F + a] = fhat[a]
-    for i in range(n):
-        log[L_TAU + i] = tau[i]
-    log[L_MODE] = 1.0 if mem[M_STOP_RULE] >= 0 else 0.0
+    _log_row(log, k * dt, x, vel, xd, vd, kd, bd, fhat, tau,
+             1.0 if mem[M_STOP_RULE] >= 0 else 0.0)
     if mem[M_STOP_RULE] >= 0:
         if k - mem[M_STOP_TICK] >= p[P_RAMP_TICKS] + p[P_HOLD_TICKS]:
             return DONE
