@@ -59,8 +59,15 @@ def settings_with(protocol, impedance=None) -> ControlSettings:
     return s
 
 
+class _Figures:
+    """Measured figures as a JSON-ready dict, floats rounded to 4 decimals."""
+
+    def as_dict(self) -> dict:
+        return {k: (round(v, 4) if isinstance(v, float) else v) for k, v in self.__dict__.items()}
+
+
 @dataclass(frozen=True)
-class TrackingFigures:
+class TrackingFigures(_Figures):
     """Over the pen-down ticks (Reference.stroke ≥ 0): planar tracking error, contact, force."""
 
     rms_xy_mm: float
@@ -73,9 +80,6 @@ class TrackingFigures:
     force_p95_n: float
     contact_breaks: int
     stop_reason: str
-
-    def as_dict(self) -> dict:
-        return {k: (round(v, 4) if isinstance(v, float) else v) for k, v in self.__dict__.items()}
 
 
 def tracking_figures(g: GuidedWriting, reference: Reference) -> TrackingFigures:
@@ -142,7 +146,7 @@ def hold_reference(point: Sequence[float], stiffness: Sequence[float], damping: 
 
 
 @dataclass(frozen=True)
-class FreeResponse:
+class FreeResponse(_Figures):
     """Release after a force pulse along one axis. From successive extrema of the error:
     ``zeta_measured`` by the logarithmic decrement (NaN when it does not swing back twice:
     over-damped or friction-stopped), ``mass_measured`` = K/ω_n² from the swing period, and
@@ -157,9 +161,6 @@ class FreeResponse:
     overshoot: float
     growth: float
     stop_reason: str
-
-    def as_dict(self) -> dict:
-        return {k: (round(v, 4) if isinstance(v, float) else v) for k, v in self.__dict__.items()}
 
 
 def _extrema(e: np.ndarray) -> tuple[list[int], list[float]]:
