@@ -8,6 +8,10 @@ structured array and handed to the writer's current chunk in slices, with the ch
 index, time range and the file's statistics updated exactly as ``add_message`` would. The
 result is byte-for-byte what ``add_message`` writes (a test compares the two); if the installed
 ``mcap`` does not have the internals this relies on, messages go through ``add_message``.
+
+The chunk's message index is kept the same way: ``mcap`` writes each (time, offset) entry with
+two Python calls (~1.5 µs a message); :class:`BlockMessageIndex` holds the entries as numpy
+blocks and writes them in one piece, the same bytes.
 """
 
 from __future__ import annotations
@@ -16,6 +20,59 @@ import numpy as np
 
 MESSAGE_OPCODE = 0x05
 _HEADER = 1 + 8 + 2 + 4 + 8 + 8  # opcode, record length, channel, sequence, log, publish
+
+
+def _block_index_class():
+    from mcap.records import MessageIndex, Opcode
+
+    class BlockMessageIndex(MessageIndex):
+        """A chunk's message index for one channel whose entries arrive in numpy blocks.
+
+        ``records`` still takes single (time, offset) tuples from ``add_message``; they are
+        folded into the blocks in arrival order, so the written index is exactly the list's.
+        """
+
+        def __init__(self, channel_id: int, records: list | None = None):
+            super().__init__(channel_id=channel_id, records=list(records or []))
+            self.blocks: list[np.ndarray] = []
+
+        def _fold(self) -> None:
+            if self.records:
+                self.blocks.append(np.array(self.records, dtype="<u8").reshape(-1, 2))
+                self.records.clear()
+
+        def extend(self, times: np.ndarray, offsets: np.ndarray) -> None:
+            self._fold()
+            block = np.empty((len(times), 2), dtype="<u8")  # uint64 with int64 would be float
+            block[:, 0] = times
+            block[:, 1] = offsets
+            self.blocks.append(block)
+
+        def write(self, stream) -> None:
+            self._fold()
+            entries = np.concatenate(self.blocks) if self.blocks else np.zeros((0, 2), "<u8")
+            stream.start_record(Opcode.MESSAGE_INDEX)
+            stream.write2(self.channel_id)
+            stream.write4(entries.size * 8)
+            stream.write(entries.tobytes())
+            stream.finish_record()
+
+    return BlockMessageIndex
+
+
+_BLOCK_INDEX = None
+
+
+def _block_index(builder, channel_id: int):
+    """The chunk's index for ``channel_id`` as a block index (taking over any entries)."""
+    global _BLOCK_INDEX
+    if _BLOCK_INDEX is None:
+        _BLOCK_INDEX = _block_index_class()
+    index = builder.message_indices.get(channel_id)
+    if not isinstance(index, _BLOCK_INDEX):
+        index = _BLOCK_INDEX(channel_id, index.records if index else None)
+        builder.message_indices[channel_id] = index
+    return index
 
 
 def _internals(writer):
@@ -30,8 +87,6 @@ def add_fixed_messages(writer, channel_id: int, log_times: np.ndarray, payloads:
                        first_sequence: int) -> None:
     """Add ``len(log_times)`` messages whose payloads are the rows of ``payloads`` (uint8,
     ``(n, size)``); publish time = log time; sequence numbers count up from ``first_sequence``."""
-    from mcap.records import MessageIndex
-
     log_times = np.ascontiguousarray(log_times, dtype=np.uint64)
     n = len(log_times)
     if n == 0:
@@ -75,11 +130,7 @@ def add_fixed_messages(writer, channel_id: int, log_times: np.ndarray, payloads:
         j = min(n, i + room)
         offsets = start + size_rec * np.arange(j - i, dtype=np.int64)
         builder.record_writer.write(rec[i:j].tobytes())
-        index = builder.message_indices.get(channel_id)
-        if not index:
-            index = builder.message_indices[channel_id] = MessageIndex(channel_id=channel_id,
-                                                                       records=[])
-        index.records.extend(zip(log_times[i:j].tolist(), offsets.tolist(), strict=True))
+        _block_index(builder, channel_id).extend(log_times[i:j], offsets)
         lo, hi = int(log_times[i:j].min()), int(log_times[i:j].max())
         if builder.num_messages == 0:
             builder.message_start_time = lo

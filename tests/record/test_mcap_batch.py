@@ -11,7 +11,9 @@ from mcap.writer import CompressionType, Writer
 from teachingbot_cli.record.mcap_batch import add_fixed_messages
 
 
-def _file(batch: bool, n: int, size: int, chunk_size: int, split: int) -> bytes:
+def _file(batch: bool, n: int, size: int, chunk_size: int, split: int,
+          single: int = -1) -> bytes:
+    """``single``: that one message of the batched channel goes through add_message."""
     rng = np.random.default_rng(n + size)
     payloads = rng.integers(0, 256, size=(n, size), dtype=np.uint8)
     times = 10**18 + np.cumsum(rng.integers(900_000, 1_100_000, size=n)).astype(np.int64)
@@ -23,7 +25,12 @@ def _file(batch: bool, n: int, size: int, chunk_size: int, split: int) -> bytes:
     cid = w.register_channel("/control/state", "protobuf", sid)
     w.add_message(other, int(times[0]) - 5, b"{}", int(times[0]) - 5, 0)
     for lo, hi in ((0, split), (split, n)):
-        if batch:
+        if batch and lo <= single < hi:
+            add_fixed_messages(w, cid, times[lo:single], payloads[lo:single], lo)
+            w.add_message(cid, int(times[single]), payloads[single].tobytes(),
+                          int(times[single]), single)
+            add_fixed_messages(w, cid, times[single + 1:hi], payloads[single + 1:hi], single + 1)
+        elif batch:
             add_fixed_messages(w, cid, times[lo:hi], payloads[lo:hi], lo)
         else:
             for i in range(lo, hi):
@@ -38,6 +45,12 @@ def _file(batch: bool, n: int, size: int, chunk_size: int, split: int) -> bytes:
 ])
 def test_batch_equals_per_message(n, size, chunk_size, split):
     assert _file(True, n, size, chunk_size, split) == _file(False, n, size, chunk_size, split)
+
+
+@pytest.mark.parametrize("single", [0, 1, 1499, 2999])
+def test_batch_mixed_with_single_messages_in_one_chunk(single):
+    """Entries from add_message and from batches share one chunk index, in arrival order."""
+    assert _file(True, 3000, 40, 1 << 20, 1500, single) == _file(False, 3000, 40, 1 << 20, 1500)
 
 
 def test_batch_file_reads_back():
