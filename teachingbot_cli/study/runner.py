@@ -39,8 +39,14 @@ class SessionJob:
 
 
 def one_blas_thread() -> None:
+    """One BLAS/OpenMP thread: the study's matrices are tiny, and a second thread made them
+    slower (a paper session took ~40 s instead of ~31 s on two cores). The variables reach
+    processes started from here; threadpoolctl limits the libraries already loaded."""
     for name in THREAD_ENV:
         os.environ[name] = "1"
+    from threadpoolctl import threadpool_limits
+
+    threadpool_limits(limits=1)
 
 
 def slots_for(participants: Sequence[Participant]) -> dict[str, int]:
@@ -117,13 +123,13 @@ def run_study(jobs_list: Sequence[SessionJob], jobs: int = 1,
               progress: Callable[[dict[str, Any]], None] | None = None) -> list[Any]:
     """Run the sessions; ``progress`` receives the sessions' events (from every process)."""
     progress = progress or (lambda _e: None)
+    one_blas_thread()  # in this process, and inherited by spawned workers
     if jobs <= 1 or len(jobs_list) <= 1:
         return [run_session(job, progress) for job in jobs_list]
     import multiprocessing as mp
     import queue as queue_mod
     from concurrent.futures import ProcessPoolExecutor
 
-    one_blas_thread()  # inherited by the spawned workers
     ctx = mp.get_context("spawn")
     q = ctx.Queue()  # handed to the workers when they start: no manager process to outlive us
     with ProcessPoolExecutor(max_workers=jobs, mp_context=ctx, initializer=_init_worker,
