@@ -6,3 +6,7 @@ simulated participant) → ``record`` → ``analysis``; ``cli`` is a thin layer 
 """
 
 __version__ = "0.1.0"
+
+from teachingbot_cli import jit_cache as _jit_cache
+
+_jit_cache.configure()

@@ -22,12 +22,13 @@ the hand and the paper apply to the pen (workspace frame).
 
 The tick is one compiled kernel (numba) that also runs the safety layer
 (:mod:`teachingbot_cli.control.safety`) and writes the log row; the Python loop around it only
-reads the robot, calls the hand, writes the torque. Nothing is allocated per tick.
+calls the hand, then ticks and writes the torque. A simulated robot that offers
+``fused_stepper`` runs the tick and its physics step in one native call instead (the same
+numbers, bit for bit); any other robot goes through ``read``/``write``. Nothing is allocated
+per tick.
 
-The kernels are compiled once and cached on disk (numba ``cache=True``, ~10 s otherwise).
-numba checks only the defining file of a cached kernel: after editing ``control/safety.py`` or
-the state layout in ``robot/interface.py``, delete the ``__pycache__`` folders of ``control`` and
-``robot`` so that the kernels are rebuilt.
+The kernels are compiled once and cached on disk (numba ``cache=True``, ~10 s otherwise), in a
+folder named by a digest of their sources (:mod:`teachingbot_cli.jit_cache`).
 """
 
 from __future__ import annotations
@@ -620,6 +621,14 @@ def _run(robot: Robot, ref: np.ndarray, n_ticks: int, hand: Hand | None, setting
     buf = state.buf
     x_view, v_view = state.tip_pos, state.tip_vel[:3]
     set_force = getattr(robot, "set_handle_force", None) if hand is not None else None
+    if set_force is None:
+        hand = None
+    no_force = np.zeros(3)
+    hand_f = no_force
+    # a simulated robot may run the tick and its step in one native call (same results)
+    fuse = getattr(robot, "fused_stepper", None)
+    step = (fuse(ref, p, mem, events, log, tau, w, truth)
+            if fuse is not None and truth is not None and not time_ticks else None)
     perf = time.perf_counter_ns
     fault = ""
     fault_rule = -1
@@ -627,24 +636,33 @@ def _run(robot: Robot, ref: np.ndarray, n_ticks: int, hand: Hand | None, setting
     # compile (or load the cached build) before the first real tick, on copies
     tick(0, buf, ref, p, mem.copy(), events.copy(), log.copy(), tau.copy(), w.copy())
     while k < n_max:
-        if time_ticks:
-            t0 = perf()
-            code = tick(k, buf, ref, p, mem, events, log, tau, w)
-            timing[k] = (perf() - t0) * 1e-3
-        else:
-            code = tick(k, buf, ref, p, mem, events, log, tau, w)
-        if set_force is not None:
+        # the hand acts on the state of tick k, whatever torque the controller sends in it
+        if hand is not None:
             try:
-                set_force(hand.force(k * dt, x_view, v_view))
+                hand_f = hand.force(k * dt, x_view, v_view)
+                if hand_f.shape != (3,):
+                    raise ValueError(f"the hand's force has shape {hand_f.shape}, not (3,)")
+                if step is None:
+                    set_force(hand_f)
             except Exception as e:  # the hand model failed: stop, never raise into the caller
                 fault, fault_rule = f"{type(e).__name__}: {e}", sf.HAND_FAULT
-                set_force = None
+                hand, hand_f = None, no_force
+                set_force(no_force)
                 _begin_stop(k, sf.HAND_FAULT, np.nan, np.nan, x_view, mem)
         try:
-            robot.write(tau)
-            if truth is not None:
-                truth[k] = truth_src
-            robot.read()
+            if step is not None:
+                code = step(k, hand_f)
+            else:
+                if time_ticks:
+                    t0 = perf()
+                    code = tick(k, buf, ref, p, mem, events, log, tau, w)
+                    timing[k] = (perf() - t0) * 1e-3
+                else:
+                    code = tick(k, buf, ref, p, mem, events, log, tau, w)
+                robot.write(tau)
+                if truth is not None:
+                    truth[k] = truth_src
+                robot.read()
         except Exception as e:  # robot fault: record it, the robot can take no more commands
             fault, fault_rule = f"{type(e).__name__}: {e}", sf.ROBOT_FAULT
             sf.record(events, sf.ROBOT_FAULT, k, np.nan, np.nan)

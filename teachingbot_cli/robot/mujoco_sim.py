@@ -3,8 +3,17 @@
 One tick = ``read()`` (the state prepared at the end of the previous tick) then ``write(tau)``:
 the torque goes to the joint motors, the hand force and the paper's tangential drag go to the
 pen body (``xfrc_applied``), MuJoCo steps (``mj_step2`` then ``mj_step1``, so that the next
-state's kinematics and bias forces are ready), and two compiled kernels convert what MuJoCo
-computed into the workspace-frame :class:`RobotState`. Nothing is allocated per tick.
+state's kinematics and bias forces are ready), and the new state is converted into the
+workspace-frame :class:`RobotState`. All of that is one compiled call (``_physics_step``): it
+calls MuJoCo's C functions directly (``mj_step2``, ``mj_step1``, ``mj_fullM`` from
+``libmujoco``) and reaches MjData through the addresses of its arrays, which never move.
+Nothing is allocated per tick.
+
+:meth:`MujocoRobot.fused_stepper` goes one step further for the controller: the controller's
+compiled tick and this physics step in one native call, so that a tick costs one crossing from
+Python instead of several. It computes exactly what ``read``/``write`` compute (a test compares
+the logs bit for bit); a real robot has no such path and needs none (its loop is paced by the
+robot, not by the CPU).
 
 The simulated robot behaves like the FR3 seen through libfranka:
 
@@ -22,10 +31,14 @@ previous tick's normal force; ``coulomb`` is MuJoCo's friction cone (kept for co
 
 from __future__ import annotations
 
+from pathlib import Path
+
 import numpy as np
-from numba import njit
+from numba import carray, njit, types
+from numba.extending import intrinsic
 
 from teachingbot_cli.control.config import RobotConfig, SceneConfig
+from teachingbot_cli.control.controller import tick
 from teachingbot_cli.errors import RobotFault
 from teachingbot_cli.robot.interface import N_JOINTS, STATE_LAYOUT, RobotState
 from teachingbot_cli.robot.model import HANDLE_SITE, JOINT_NAMES, TIP_SITE, PinocchioArm, fr3_limits
@@ -44,6 +57,65 @@ S_JAC, S_COR, S_GRAV, S_MASS = (STATE_LAYOUT[k][0] for k in ("jacobian", "coriol
 
 # constants of the scene packed for the kernels (one argument instead of many)
 C_ROT, C_ORIGIN, C_GRAVITY, C_MU, C_VEPS, C_DRAG, C_MASS = 0, 9, 12, 15, 16, 17, 18
+
+# the robot's own per-tick buffers, one float64 array: passive joint torque, mass matrix, and
+# the count of MuJoCo's divergence warnings seen so far
+B_PASSIVE, B_MASS, B_WARNINGS, B_SIZE = 0, N_JOINTS, N_JOINTS + N_JOINTS * N_JOINTS, \
+    N_JOINTS + N_JOINTS * N_JOINTS + 1
+
+# addresses (int64) of the C structs and of the MjData arrays the step reads and writes
+(A_MODEL, A_DATA, A_QPOS, A_QVEL, A_CTRL, A_XFRC, A_TIP, A_TIP_XMAT, A_HANDLE, A_COM, A_ANCHOR,
+ A_AXIS, A_BODY_COM, A_GRAVCOMP, A_DAMPER, A_BIAS, A_ACT, A_CON, A_TOUCH, A_WARN, A_SIZE) = range(21)
+DIVERGENCE_WARNINGS = ("mjWARN_BADQPOS", "mjWARN_BADQVEL", "mjWARN_BADQACC", "mjWARN_BADCTRL")
+"""MuJoCo warnings after which it has reset the state: the simulation diverged."""
+
+OK, DIVERGED = 0, -1
+"""Results of a physics step (a fused step returns the controller's code or DIVERGED)."""
+
+
+# ----------------------------------------------------------------------------- MuJoCo's C API
+# Pointers travel as integers (x86-64 and arm64 pass both in the same registers); the symbols
+# are resolved when a kernel is linked, after ``_load_libmujoco`` made them visible.
+_mj_step1 = types.ExternalFunction("mj_step1", types.void(types.intp, types.intp))
+_mj_step2 = types.ExternalFunction("mj_step2", types.void(types.intp, types.intp))
+_mj_fullM = types.ExternalFunction("mj_fullM", types.void(types.intp, types.intp, types.intp))
+_libmujoco_loaded = False
+
+
+def _load_libmujoco() -> None:
+    """Make MuJoCo's C symbols visible to compiled code: the very library the bindings use."""
+    global _libmujoco_loaded
+    if _libmujoco_loaded:
+        return
+    import llvmlite.binding
+    import mujoco
+
+    if int(mujoco.__version__.split(".")[0]) != 4:
+        raise RobotFault(f"MuJoCo {mujoco.__version__} is installed; the simulation calls the "
+                         "C API of MuJoCo 4 (pip install 'mujoco>=4,<5')")
+    folder = Path(mujoco.__file__).parent
+    libs = sorted(folder.glob("libmujoco.so*")) + sorted(folder.glob("libmujoco*.dylib")) \
+        + sorted(folder.glob("mujoco.dll"))
+    if not libs:
+        raise RobotFault(f"no MuJoCo library beside the mujoco package in {folder}")
+    llvmlite.binding.load_library_permanently(str(libs[0]))
+    _libmujoco_loaded = True
+
+
+@intrinsic
+def _f64_at(typingctx, address):
+    """The address (int) as a float64 pointer, for ``carray``."""
+    def codegen(context, builder, signature, args):
+        return builder.inttoptr(args[0], context.get_value_type(signature.return_type))
+    return types.CPointer(types.float64)(types.intp), codegen
+
+
+@intrinsic
+def _i32_at(typingctx, address):
+    """The address (int) as an int32 pointer, for ``carray``."""
+    def codegen(context, builder, signature, args):
+        return builder.inttoptr(args[0], context.get_value_type(signature.return_type))
+    return types.CPointer(types.int32)(types.intp), codegen
 
 
 @njit(cache=True)
@@ -156,6 +228,83 @@ def _post_step(qpos, qvel, qfrc_act, qfrc_con, qfrc_bias, touch, tau_passive, ti
             buf[S_MASS + n * i + j] = mass_full[i, j]
 
 
+@njit(cache=True)
+def _physics_step(tau, hand_ws, buf, truth, consts, own, addr, observe):
+    """One tick of the scene: τ and forces in, ``mj_step2`` + ``mj_step1``, the new state out
+    (``observe``; otherwise the caller observes). Returns OK or DIVERGED (MuJoCo warned and
+    reset its state)."""
+    n = N_JOINTS
+    n_bodies = consts.shape[0] - C_MASS
+    tau_passive = own[B_PASSIVE:B_PASSIVE + n]
+    tip_w = carray(_f64_at(addr[A_TIP]), 3)
+    handle_w = carray(_f64_at(addr[A_HANDLE]), 3)
+    com_w = carray(_f64_at(addr[A_COM]), 3)
+    _pre_step(tau, hand_ws, buf, tip_w, handle_w, com_w, carray(_f64_at(addr[A_GRAVCOMP]), n),
+              carray(_f64_at(addr[A_DAMPER]), n), consts, carray(_f64_at(addr[A_CTRL]), n),
+              carray(_f64_at(addr[A_XFRC]), 6), tau_passive, truth)
+    _mj_step2(addr[A_MODEL], addr[A_DATA])
+    _mj_step1(addr[A_MODEL], addr[A_DATA])
+    seen = 0.0
+    for i in range(A_SIZE, addr.shape[0]):
+        seen += carray(_i32_at(addr[A_WARN] + 4 * addr[i]), 1)[0]
+    if seen != own[B_WARNINGS]:
+        own[B_WARNINGS] = seen
+        return DIVERGED
+    if observe:
+        mass = own[B_MASS:B_MASS + n * n].reshape(n, n)
+        _mj_fullM(addr[A_MODEL], addr[A_DATA], mass.ctypes.data)
+        _post_step(carray(_f64_at(addr[A_QPOS]), n), carray(_f64_at(addr[A_QVEL]), n),
+                   carray(_f64_at(addr[A_ACT]), n), carray(_f64_at(addr[A_CON]), n),
+                   carray(_f64_at(addr[A_BIAS]), n), carray(_f64_at(addr[A_TOUCH]), 1)[0],
+                   tau_passive, tip_w, carray(_f64_at(addr[A_TIP_XMAT]), 9),
+                   carray(_f64_at(addr[A_ANCHOR]), (n, 3)), carray(_f64_at(addr[A_AXIS]), (n, 3)),
+                   carray(_f64_at(addr[A_BODY_COM]), (n_bodies, 3)), mass,
+                   consts[C_DRAG] > 0.0, consts, buf, truth)
+    return OK
+
+
+# the arrays of a fused step, passed as one table of (address, rows, columns) rows: a call from
+# Python costs ~75 ns per array argument, which at 13 arrays was a tenth of the whole tick
+(V_REF, V_P, V_MEM, V_EVENTS, V_LOGS, V_TAU, V_W, V_TRUTH_LOG, V_BUF, V_TRUTH, V_CONSTS, V_OWN,
+ V_SIZE) = range(13)
+
+
+def _view_table(arrays: list[np.ndarray]) -> np.ndarray:
+    """(address, rows, columns) of each C-contiguous float64 array; columns 0 for vectors."""
+    table = np.zeros((len(arrays), 3), dtype=np.int64)
+    for i, a in enumerate(arrays):
+        if a.dtype != np.float64 or not a.flags.c_contiguous or a.ndim not in (1, 2):
+            raise TypeError(f"fused step array {i}: need a C-contiguous float64 vector or matrix")
+        table[i] = a.ctypes.data, a.shape[0], a.shape[1] if a.ndim == 2 else 0
+    return table
+
+
+@njit(cache=True, inline="always")
+def _vec(views, i):
+    return carray(_f64_at(views[i, 0]), views[i, 1])
+
+
+@njit(cache=True, inline="always")
+def _mat(views, i):
+    return carray(_f64_at(views[i, 0]), (views[i, 1], views[i, 2]))
+
+
+@njit(cache=True)
+def _controlled_step(k, hand_ws, views, addr):
+    """The controller's tick on the current state, then the physics step: one native call.
+    Returns the tick's code, or DIVERGED (the truth row of that tick is then not written)."""
+    buf, tau, truth = _vec(views, V_BUF), _vec(views, V_TAU), _vec(views, V_TRUTH)
+    code = tick(k, buf, _mat(views, V_REF), _vec(views, V_P), _vec(views, V_MEM),
+                _mat(views, V_EVENTS), _mat(views, V_LOGS), tau, _vec(views, V_W))
+    if _physics_step(tau, hand_ws, buf, truth, _vec(views, V_CONSTS), _vec(views, V_OWN), addr,
+                     True) != OK:
+        return DIVERGED
+    truth_log = _mat(views, V_TRUTH_LOG)
+    for a in range(truth.shape[0]):
+        truth_log[k, a] = truth[a]
+    return code
+
+
 class MujocoRobot:
     """The simulated FR3 with pen in the writing scene (implements ``SimulatedRobot``)."""
 
@@ -174,8 +323,9 @@ class MujocoRobot:
         self.state = RobotState()
         self.truth = np.zeros(TRUTH_SIZE)
         self._hand = np.zeros(3)
-        self._tau_passive = np.zeros(N_JOINTS)
-        self._mass = np.zeros((N_JOINTS, N_JOINTS))
+        self._own = np.zeros(B_SIZE)
+        self._tau_passive = self._own[B_PASSIVE:B_PASSIVE + N_JOINTS]
+        self._mass = self._own[B_MASS:B_MASS + N_JOINTS * N_JOINTS].reshape(N_JOINTS, N_JOINTS)
         self._drag = scene.contact == "frictionless_drag"
         self._mu = float(scene.paper_friction)
         self._v_eps = float(scene.drag_speed_m_s)
@@ -185,8 +335,9 @@ class MujocoRobot:
 
         m, d = self.model, self.data
         self._joint_ids = [m.joint(n).id for n in JOINT_NAMES]
-        if self._joint_ids != list(range(N_JOINTS)) or m.nv != N_JOINTS:
-            raise RobotFault("the writing scene must hold exactly the 7 FR3 joints, in order")
+        if self._joint_ids != list(range(N_JOINTS)) or (m.nq, m.nv, m.nu) != (N_JOINTS,) * 3:
+            raise RobotFault("the writing scene must hold exactly the 7 FR3 joints, in order, "
+                             "one motor each")
         self._tip = m.site(TIP_SITE).id
         self._handle = m.site(HANDLE_SITE).id
         self._pen = m.body("pen").id
@@ -213,10 +364,32 @@ class MujocoRobot:
         self._sensordata, self._zeros = d.sensordata, np.zeros(N_JOINTS)
         if bodies != list(range(bodies[0], bodies[0] + len(bodies))):
             raise RobotFault("the arm's bodies must be consecutive in the scene")
-        bad = ("mjWARN_BADQPOS", "mjWARN_BADQVEL", "mjWARN_BADQACC", "mjWARN_BADCTRL")
-        self._warnings = [d.warning[int(getattr(mujoco.mjtWarning, w))] for w in bad]
-        self._n_warnings = 0
+        self._warning_numbers = d.warning.number  # a view of MjData's int32 counters
+        self._warning_ids = [int(getattr(mujoco.mjtWarning, w)) for w in DIVERGENCE_WARNINGS]
+        self._addr = self._addresses()
+        _load_libmujoco()
         self.reset(np.asarray(robot.posture_rad, dtype=float))
+
+    def _addresses(self) -> np.ndarray:
+        """The ``addr`` table of the compiled step: C structs, MjData arrays, warning ids."""
+        arrays = {A_QPOS: self._qpos, A_QVEL: self._qvel, A_CTRL: self._ctrl, A_XFRC: self._xfrc,
+                  A_TIP: self._tip_w, A_TIP_XMAT: self._tip_xmat, A_HANDLE: self._handle_w,
+                  A_COM: self._com_w, A_ANCHOR: self._anchors, A_AXIS: self._axes,
+                  A_BODY_COM: self._body_com, A_GRAVCOMP: self._gravcomp, A_DAMPER: self._damper,
+                  A_BIAS: self._bias, A_ACT: self._qfrc_act, A_CON: self._qfrc_con,
+                  A_TOUCH: self._sensordata[self._touch:self._touch + 1],
+                  A_WARN: self._warning_numbers}
+        addr = np.zeros(A_SIZE + len(self._warning_ids), dtype=np.int64)
+        addr[A_MODEL], addr[A_DATA] = self.model._address, self.data._address
+        for slot, a in arrays.items():
+            ok = (a.dtype == np.int32 and a.strides[0] % 4 == 0 if slot == A_WARN
+                  else a.dtype == np.float64 and a.flags.c_contiguous)
+            if not ok:
+                raise RobotFault(f"MjData array for slot {slot} has an unexpected memory layout")
+            addr[slot] = a.ctypes.data
+        # the counters are a strided view (one field of a struct array): index in int32 steps
+        addr[A_SIZE:] = np.asarray(self._warning_ids) * (self._warning_numbers.strides[0] // 4)
+        return addr
 
     # --------------------------------------------------------------- simulation-only controls
     def reset(self, q: np.ndarray, dq: np.ndarray | None = None) -> None:
@@ -228,7 +401,7 @@ class MujocoRobot:
         mj.mj_forward(m, d)
         self.truth[:] = 0.0
         self._hand[:] = 0.0
-        self._n_warnings = self._warning_count()
+        self._own[B_WARNINGS] = self._warning_count()
         self._observe(first=True)
 
     def reset_to_tip(self, p_ws: np.ndarray, rot_ws: np.ndarray | None = None) -> np.ndarray:
@@ -252,24 +425,49 @@ class MujocoRobot:
 
     # --------------------------------------------------------------- Robot protocol
     def read(self) -> RobotState:
+        self.state.t = self.data.time
         return self.state
 
     def write(self, tau: np.ndarray) -> None:
-        mj, m, d, s = self._mj, self.model, self.data, self.state
-        _pre_step(tau, self._hand, s.buf, self._tip_w, self._handle_w, self._com_w,
-                  self._gravcomp, self._damper, self._consts, self._ctrl, self._xfrc,
-                  self._tau_passive, self.truth)
-        mj.mj_step2(m, d)
-        mj.mj_step1(m, d)
-        w = self._warnings
-        if w[0].number + w[1].number + w[2].number + w[3].number != self._n_warnings:
-            self._n_warnings = self._warning_count()
-            raise RobotFault(f"simulation diverged at t = {d.time:.3f} s (MuJoCo found a bad "
-                             "position, velocity, acceleration or control and reset the state)")
-        self._observe(first=False)
+        fast = self._fusable()
+        if _physics_step(tau, self._hand, self.state.buf, self.truth, self._consts, self._own,
+                         self._addr, fast) != OK:
+            raise self._divergence()
+        if not fast:
+            self._observe(first=False)
+
+    def fused_stepper(self, ref, p, mem, events, logs, tau, w, truth_log):
+        """``step(k, hand_force) -> code``: the controller's compiled tick (arguments as for
+        ``control.controller.tick``) and this robot's step in one native call, with the truth
+        row k written to ``truth_log``; raises RobotFault if the simulation diverged. ``None``
+        when this configuration observes its state in Python (Coulomb contact, Pinocchio's
+        model quantities)."""
+        if not self._fusable():
+            return None
+        arrays = [None] * V_SIZE
+        arrays[V_REF], arrays[V_P], arrays[V_MEM], arrays[V_EVENTS] = ref, p, mem, events
+        arrays[V_LOGS], arrays[V_TAU], arrays[V_W], arrays[V_TRUTH_LOG] = logs, tau, w, truth_log
+        arrays[V_BUF], arrays[V_TRUTH] = self.state.buf, self.truth
+        arrays[V_CONSTS], arrays[V_OWN] = self._consts, self._own
+        views, addr = _view_table(arrays), self._addr
+
+        def step(k: int, hand_ws: np.ndarray) -> int:
+            code = _controlled_step(k, hand_ws, views, addr)
+            if code == DIVERGED:
+                raise self._divergence()
+            return code
+        step.keep_alive = arrays  # the table holds raw addresses: the arrays must outlive it
+        return step
+
+    def _fusable(self) -> bool:
+        return self._drag and self._pin is None
+
+    def _divergence(self) -> RobotFault:
+        return RobotFault(f"simulation diverged at t = {self.data.time:.3f} s (MuJoCo found a "
+                          "bad position, velocity, acceleration or control and reset the state)")
 
     def _warning_count(self) -> int:
-        return sum(w.number for w in self._warnings)
+        return int(sum(self._warning_numbers[i] for i in self._warning_ids))
 
     def stop(self) -> None:
         self._ctrl[:] = 0.0

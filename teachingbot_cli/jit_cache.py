@@ -1,0 +1,42 @@
+"""Where numba caches the compiled 1 kHz kernels: a folder named by a digest of their sources.
+
+numba's own cache checks only the file that defines a kernel, but the kernels here call kernels
+of other files (the simulation's fused step calls ``control.controller.tick``, which calls
+``control.safety`` and reads the state layout of ``robot.interface``). An edit to one of those
+would leave a stale build in use. Naming the cache folder by a digest of every kernel source
+makes any edit start a fresh build. A ``NUMBA_CACHE_DIR`` set by the user is left alone.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import os
+import sys
+from pathlib import Path
+
+from teachingbot_cli.paths import cache_dir
+
+PACKAGE_DIR = Path(__file__).resolve().parent
+
+KERNEL_SOURCES = ("control/controller.py", "control/safety.py", "robot/interface.py",
+                  "robot/mujoco_sim.py")
+"""Every file that defines a compiled kernel or a layout one compiles in."""
+
+
+def sources_digest() -> str:
+    h = hashlib.sha256()
+    for rel in KERNEL_SOURCES:
+        h.update(rel.encode())
+        h.update((PACKAGE_DIR / rel).read_bytes())
+    return h.hexdigest()[:16]
+
+
+def configure() -> None:
+    """Point numba's cache at ``<cache>/numba/<digest>`` unless the user chose a folder."""
+    if os.environ.get("NUMBA_CACHE_DIR"):
+        return
+    folder = str(cache_dir() / "numba" / sources_digest())
+    os.environ["NUMBA_CACHE_DIR"] = folder
+    config = sys.modules.get("numba.core.config")
+    if config is not None:  # numba was imported first: it has read its settings already
+        config.CACHE_DIR = folder
