@@ -83,9 +83,11 @@ def _fit(p: np.ndarray, q: np.ndarray, w: np.ndarray) -> np.ndarray:
     cross = (qc * w[:, None]).T @ pc  # Σ w Q Pᵀ
     spread = (pc * w[:, None]).T @ pc  # Σ w P Pᵀ
     u, sig, vt = np.linalg.svd(cross)
-    d = np.diag([1.0, np.sign(np.linalg.det(u @ vt)) or 1.0])
+    r = u @ vt  # orthogonal: det = ±1, so the sign of the 2×2 formula is exact
+    flip = -1.0 if r[0, 0] * r[1, 1] - r[0, 1] * r[1, 0] < 0 else 1.0
+    d = np.diag([1.0, flip])
     rot = u @ d @ vt
-    scale = float(np.trace(np.diag(sig) @ d) / max(np.trace(spread), 1e-12))
+    scale = float((sig[0] + sig[1] * flip) / max(np.trace(spread), 1e-12))
     sim = scale * rot
     lam = RIDGE * np.trace(spread) / 2
     a = (cross + lam * sim) @ np.linalg.inv(spread + lam * np.eye(2))
@@ -114,13 +116,14 @@ def icp(points: np.ndarray, targets: np.ndarray, start: np.ndarray,
 
     tree_q = cKDTree(targets)
     m = np.asarray(start, float).copy()
+    cat = np.concatenate
     for _ in range(iterations):
         mp = apply(m, points)
         d1, j1 = tree_q.query(mp)
         d2, i2 = cKDTree(mp).query(targets)
         w1 = 1.0 / (1.0 + (d1 / CAUCHY_PX) ** 2) / len(points)
         w2 = 1.0 / (1.0 + (d2 / CAUCHY_PX) ** 2) / len(targets)
-        new = _fit(np.r_[points, points[i2]], np.r_[targets[j1], targets], np.r_[w1, w2])
+        new = _fit(cat((points, points[i2])), cat((targets[j1], targets)), cat((w1, w2)))
         done = np.abs(new - m).max() < 1e-4
         m = new
         if done:
