@@ -148,8 +148,8 @@ class GuidedHand:
             i = 0
         elif i >= self._n:
             i = self._n - 1
-        x0, x1 = float(x[0]), float(x[1])
-        v0, v1, v2 = float(v[0]), float(v[1]), float(v[2])
+        x0, x1 = x[:2].tolist()  # Python floats in one call: ~0.3 µs a tick less than five
+        v0, v1, v2 = v[:3].tolist()
         pv = self._pv
         if pv is not None:
             a = self._alpha
