@@ -1,9 +1,11 @@
 """The study's own speed: the paper protocol for one participant and for fifteen.
 
 - ``one_participant_s``: a fresh paper-protocol session of one simulated participant (P1-1) in
-  this process with one BLAS thread (goal ≤ 30 s), with the share of the simulated time
-  (guided writings) and the real-time factor of the whole session. ``quick`` runs the quick
-  protocol instead.
+  a fresh process with one BLAS thread, as ``tb session run`` would run it (goal ≤ 30 s), with
+  the share of the simulated time (guided writings) and the real-time factor of the whole
+  session; the best of ``repeats`` runs (the machine's load moves single runs by ±2 s), each
+  run's time listed. ``quick`` runs the quick protocol instead, once. A fresh process matters:
+  run after the other benchmarks in their process, the same session took ~10 % longer.
 - ``fifteen_participants_jobs2_s``: the wall time of the cached 15-participant paper study
   (``_paper_study``) made with two worker processes (goal ≤ 300 s) — measured when the cache was
   made in one go; the figure says when. Skipped with ``quick``.
@@ -21,6 +23,22 @@ from teachingbot_cli.paths import PARTICIPANTS_DIR, PROTOCOLS_DIR
 
 ONE_TARGET_S = 30.0
 FIFTEEN_TARGET_S = 300.0
+
+
+def _one_fresh(protocol: str, repeats: int) -> dict[str, Any]:
+    """``_one`` in a fresh spawned process, ``repeats`` times; the fastest run, all times."""
+    import multiprocessing as mp
+    from concurrent.futures import ProcessPoolExecutor
+
+    from teachingbot_cli.study.runner import one_blas_thread
+
+    one_blas_thread()  # inherited by the spawned process before it imports numpy
+    runs = []
+    for _ in range(repeats):
+        with ProcessPoolExecutor(max_workers=1, mp_context=mp.get_context("spawn")) as pool:
+            runs.append(pool.submit(_one, protocol).result())
+    best = min(runs, key=lambda r: r["one_participant_s"])
+    return {**best, "one_participant_runs_s": [r["one_participant_s"] for r in runs]}
 
 
 def _one(protocol: str) -> dict[str, Any]:
@@ -50,7 +68,7 @@ def _one(protocol: str) -> dict[str, Any]:
 
 
 def run(quick: bool) -> dict[str, Any]:
-    out = _one("quick" if quick else "paper")
+    out = _one_fresh("quick", 1) if quick else _one_fresh("paper", 3)
     if quick:
         return out
     from teachingbot_cli.bench._paper_study import paper_study
