@@ -6,6 +6,8 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
+from teachingbot_cli.control import controller as C
+from teachingbot_cli.control import safety as sf
 from teachingbot_cli.control.controller import (
     ControlSettings,
     run_guided_writing,
@@ -71,9 +73,17 @@ def assert_identical(a, b):
 
 def test_the_study_configuration_is_fused(robot, settings):
     p = settings.parameters(robot, robot.read().q.copy(), False)
-    assert robot.fused_stepper(np.zeros((1, 16)), p, np.zeros(67), np.zeros((1, 4)),
-                               np.zeros((1, 30)), np.zeros(7), np.zeros(77),
-                               np.zeros((1, 7))) is not None
+    assert robot.fused_stepper(np.zeros((1, C.R_COLS)), p, np.zeros(C.M_SIZE),
+                               sf.new_event_table(), np.zeros((1, C.L_COLS)), np.zeros(7),
+                               np.zeros(C.W_SIZE), np.zeros((1, 7))) is not None
+
+
+def test_the_fused_step_refuses_arrays_it_cannot_address(robot, settings):
+    p = settings.parameters(robot, robot.read().q.copy(), False)
+    with pytest.raises(TypeError, match="C-contiguous float64"):
+        robot.fused_stepper(np.zeros((1, C.R_COLS)), p, np.zeros(C.M_SIZE),
+                            sf.new_event_table(), np.zeros((1, C.L_COLS)), np.zeros(7),
+                            np.zeros(C.W_SIZE), np.zeros((1, 7), dtype=np.float32))
 
 
 def test_a_guided_character_with_a_pushing_hand_is_identical(paper_protocol, robot, settings,
