@@ -44,7 +44,7 @@ from teachingbot_cli.control import safety as sf
 from teachingbot_cli.control.config import ControlConfig, ImpedanceConfig, SafetyConfig
 from teachingbot_cli.control.reference import Reference
 from teachingbot_cli.errors import DataError, TBError
-from teachingbot_cli.robot.interface import N_JOINTS, STATE_LAYOUT, Hand, Robot
+from teachingbot_cli.robot.interface import N_JOINTS, STATE_LAYOUT, FusedStepping, Hand, Robot
 
 # ----------------------------------------------------------------------------- layouts
 # state buffer offsets (robot.interface.RobotState)
@@ -626,9 +626,9 @@ def _run(robot: Robot, ref: np.ndarray, n_ticks: int, hand: Hand | None, setting
     no_force = np.zeros(3)
     hand_f = no_force
     # a simulated robot may run the tick and its step in one native call (same results)
-    fuse = getattr(robot, "fused_stepper", None)
-    step = (fuse(ref, p, mem, events, log, tau, w, truth)
-            if fuse is not None and truth is not None and not time_ticks else None)
+    step = (robot.fused_stepper(ref, p, mem, events, log, tau, w, truth)
+            if isinstance(robot, FusedStepping) and truth is not None and not time_ticks
+            else None)
     perf = time.perf_counter_ns
     fault = ""
     fault_rule = -1

@@ -12,6 +12,7 @@ force the learner applies each tick, and a :class:`SimulatedRobot` applies it at
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Protocol, runtime_checkable
 
@@ -139,3 +140,20 @@ class SimulatedRobot(Robot, Protocol):
     truth: np.ndarray
 
     def set_handle_force(self, f: np.ndarray) -> None: ...
+
+
+@runtime_checkable
+class FusedStepping(Protocol):
+    """Optional: a simulated robot that runs the controller's compiled tick and its own step
+    in one native call per tick (``MujocoRobot``).
+
+    ``fused_stepper(ref, p, mem, events, logs, tau, w, truth_log)`` takes the controller's
+    arrays (as ``control.controller.tick`` does) and returns ``step(k, hand_force) -> code``,
+    which ticks, steps and writes truth row ``k``; or ``None`` when this configuration cannot
+    fuse. The results must equal those of ``read``/``write`` exactly; a real robot does not
+    offer it (its loop is paced by the robot, not by the CPU).
+    """
+
+    def fused_stepper(self, ref: np.ndarray, p: np.ndarray, mem: np.ndarray,
+                      events: np.ndarray, logs: np.ndarray, tau: np.ndarray, w: np.ndarray,
+                      truth_log: np.ndarray) -> Callable[[int, np.ndarray], int] | None: ...
