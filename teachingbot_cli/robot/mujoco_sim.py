@@ -60,8 +60,10 @@ C_ROT, C_ORIGIN, C_GRAVITY, C_MU, C_VEPS, C_DRAG, C_MASS = 0, 9, 12, 15, 16, 17,
 
 # the robot's own per-tick buffers, one float64 array: passive joint torque, mass matrix, and
 # the count of MuJoCo's divergence warnings seen so far
-B_PASSIVE, B_MASS, B_WARNINGS, B_SIZE = 0, N_JOINTS, N_JOINTS + N_JOINTS * N_JOINTS, \
-    N_JOINTS + N_JOINTS * N_JOINTS + 1
+B_PASSIVE = 0
+B_MASS = B_PASSIVE + N_JOINTS
+B_WARNINGS = B_MASS + N_JOINTS * N_JOINTS
+B_SIZE = B_WARNINGS + 1
 
 # addresses (int64) of the C structs and of the MjData arrays the step reads and writes
 (A_MODEL, A_DATA, A_QPOS, A_QVEL, A_CTRL, A_XFRC, A_TIP, A_TIP_XMAT, A_HANDLE, A_COM, A_ANCHOR,
@@ -78,6 +80,7 @@ OK, DIVERGED = 0, -1
 # are resolved when a kernel is linked, after ``_load_libmujoco`` made them visible.
 _mj_step1 = types.ExternalFunction("mj_step1", types.void(types.intp, types.intp))
 _mj_step2 = types.ExternalFunction("mj_step2", types.void(types.intp, types.intp))
+# MuJoCo 4: mj_fullM(const mjModel*, const mjData*, mjtNum* dst) — 3.x took (m, dst, qM)
 _mj_fullM = types.ExternalFunction("mj_fullM", types.void(types.intp, types.intp, types.intp))
 _libmujoco_loaded = False
 
