@@ -33,6 +33,7 @@ folder named by a digest of their sources (:mod:`teachingbot_cli.jit_cache`).
 
 from __future__ import annotations
 
+import contextlib
 import time
 from dataclasses import dataclass, field
 
@@ -647,8 +648,10 @@ def _run(robot: Robot, ref: np.ndarray, n_ticks: int, hand: Hand | None, setting
             except Exception as e:  # the hand model failed: stop, never raise into the caller
                 fault, fault_rule = f"{type(e).__name__}: {e}", sf.HAND_FAULT
                 hand, hand_f = None, no_force
-                set_force(no_force)
                 _begin_stop(k, sf.HAND_FAULT, np.nan, np.nan, x_view, mem)
+                if step is None:  # the fused step takes hand_f itself
+                    with contextlib.suppress(Exception):  # a failing robot shows in write()
+                        set_force(no_force)
         try:
             if step is not None:
                 code = step(k, hand_f)

@@ -17,60 +17,50 @@ blocks and writes them in one piece, the same bytes.
 from __future__ import annotations
 
 import numpy as np
+from mcap.records import MessageIndex, Opcode
 
 MESSAGE_OPCODE = 0x05
 _HEADER = 1 + 8 + 2 + 4 + 8 + 8  # opcode, record length, channel, sequence, log, publish
 
 
-def _block_index_class():
-    from mcap.records import MessageIndex, Opcode
+class BlockMessageIndex(MessageIndex):
+    """A chunk's message index for one channel whose entries arrive in numpy blocks.
 
-    class BlockMessageIndex(MessageIndex):
-        """A chunk's message index for one channel whose entries arrive in numpy blocks.
+    ``records`` still takes single (time, offset) tuples from ``add_message``; they are folded
+    into the blocks in arrival order, so the written index is exactly the list's.
+    """
 
-        ``records`` still takes single (time, offset) tuples from ``add_message``; they are
-        folded into the blocks in arrival order, so the written index is exactly the list's.
-        """
+    def __init__(self, channel_id: int, records: list | None = None):
+        super().__init__(channel_id=channel_id, records=list(records or []))
+        self.blocks: list[np.ndarray] = []
 
-        def __init__(self, channel_id: int, records: list | None = None):
-            super().__init__(channel_id=channel_id, records=list(records or []))
-            self.blocks: list[np.ndarray] = []
+    def _fold(self) -> None:
+        if self.records:
+            self.blocks.append(np.array(self.records, dtype="<u8").reshape(-1, 2))
+            self.records.clear()
 
-        def _fold(self) -> None:
-            if self.records:
-                self.blocks.append(np.array(self.records, dtype="<u8").reshape(-1, 2))
-                self.records.clear()
+    def extend(self, times: np.ndarray, offsets: np.ndarray) -> None:
+        self._fold()
+        block = np.empty((len(times), 2), dtype="<u8")  # uint64 with int64 would be float
+        block[:, 0] = times
+        block[:, 1] = offsets
+        self.blocks.append(block)
 
-        def extend(self, times: np.ndarray, offsets: np.ndarray) -> None:
-            self._fold()
-            block = np.empty((len(times), 2), dtype="<u8")  # uint64 with int64 would be float
-            block[:, 0] = times
-            block[:, 1] = offsets
-            self.blocks.append(block)
-
-        def write(self, stream) -> None:
-            self._fold()
-            entries = np.concatenate(self.blocks) if self.blocks else np.zeros((0, 2), "<u8")
-            stream.start_record(Opcode.MESSAGE_INDEX)
-            stream.write2(self.channel_id)
-            stream.write4(entries.size * 8)
-            stream.write(entries.tobytes())
-            stream.finish_record()
-
-    return BlockMessageIndex
+    def write(self, stream) -> None:
+        self._fold()
+        entries = np.concatenate(self.blocks) if self.blocks else np.zeros((0, 2), "<u8")
+        stream.start_record(Opcode.MESSAGE_INDEX)
+        stream.write2(self.channel_id)
+        stream.write4(entries.size * 8)
+        stream.write(entries.tobytes())
+        stream.finish_record()
 
 
-_BLOCK_INDEX = None
-
-
-def _block_index(builder, channel_id: int):
+def _block_index(builder, channel_id: int) -> BlockMessageIndex:
     """The chunk's index for ``channel_id`` as a block index (taking over any entries)."""
-    global _BLOCK_INDEX
-    if _BLOCK_INDEX is None:
-        _BLOCK_INDEX = _block_index_class()
     index = builder.message_indices.get(channel_id)
-    if not isinstance(index, _BLOCK_INDEX):
-        index = _BLOCK_INDEX(channel_id, index.records if index else None)
+    if not isinstance(index, BlockMessageIndex):
+        index = BlockMessageIndex(channel_id, index.records if index else None)
         builder.message_indices[channel_id] = index
     return index
 

@@ -40,7 +40,7 @@ class SessionJob:
 
 def one_blas_thread() -> None:
     """One BLAS/OpenMP thread: the study's matrices are tiny, and a second thread made them
-    slower (a paper session took ~40 s instead of ~31 s on two cores). The variables reach
+    slower (a paper session took ~42 s instead of ~33 s on two cores). The variables reach
     processes started from here; threadpoolctl limits the libraries already loaded."""
     for name in THREAD_ENV:
         os.environ[name] = "1"
