@@ -335,6 +335,8 @@ class MujocoRobot:
         self._pin = (PinocchioArm(np.asarray(robot.joint_armature_kgm2))
                      if robot.model_quantities == "pinocchio" else None)
         self._ik_arm: PinocchioArm | None = None
+        # Coulomb contact and Pinocchio's model quantities are observed in Python after a step
+        self._observes_in_kernel = self._drag and self._pin is None
 
         m, d = self.model, self.data
         self._joint_ids = [m.joint(n).id for n in JOINT_NAMES]
@@ -432,11 +434,11 @@ class MujocoRobot:
         return self.state
 
     def write(self, tau: np.ndarray) -> None:
-        fast = self._fusable()
+        in_kernel = self._observes_in_kernel
         if _physics_step(tau, self._hand, self.state.buf, self.truth, self._consts, self._own,
-                         self._addr, fast) != OK:
+                         self._addr, in_kernel) != OK:
             raise self._divergence()
-        if not fast:
+        if not in_kernel:
             self._observe(first=False)
 
     def fused_stepper(self, ref, p, mem, events, logs, tau, w, truth_log):
@@ -445,7 +447,7 @@ class MujocoRobot:
         row k written to ``truth_log``; raises RobotFault if the simulation diverged. ``None``
         when this configuration observes its state in Python (Coulomb contact, Pinocchio's
         model quantities)."""
-        if not self._fusable():
+        if not self._observes_in_kernel:
             return None
         arrays = [None] * V_SIZE
         arrays[V_REF], arrays[V_P], arrays[V_MEM], arrays[V_EVENTS] = ref, p, mem, events
@@ -461,9 +463,6 @@ class MujocoRobot:
             return code
         step.keep_alive = arrays  # the table holds raw addresses: the arrays must outlive it
         return step
-
-    def _fusable(self) -> bool:
-        return self._drag and self._pin is None
 
     def _divergence(self) -> RobotFault:
         return RobotFault(f"simulation diverged at t = {self.data.time:.3f} s (MuJoCo found a "
