@@ -16,31 +16,10 @@ from teachingbot_cli.control.controller import (
 from teachingbot_cli.robot import evaluate as ev
 from teachingbot_cli.robot.mujoco_sim import MujocoRobot
 from tests.control.test_controller import PushingHand, WritingHand
-from tests.control.test_safety import HOME, BrokenHand, line
+from tests.control.test_safety import HOME, BrokenHand, ProtocolOnly, line
 
 ARRAYS = ("t", "x", "v", "x_d", "v_d", "stiffness", "damping", "force_est", "tau", "pen_down",
           "hand_force", "contact_force")
-
-
-class ProtocolOnly:
-    """The same simulated robot seen only through the Robot protocol (no fused step)."""
-
-    def __init__(self, inner: MujocoRobot):
-        self.inner = inner
-        self.dt, self.limits = inner.dt, inner.limits
-        self.gravity_compensated, self.truth = inner.gravity_compensated, inner.truth
-
-    def read(self):
-        return self.inner.read()
-
-    def write(self, tau):
-        self.inner.write(tau)
-
-    def set_handle_force(self, f):
-        self.inner.set_handle_force(f)
-
-    def stop(self):
-        self.inner.stop()
 
 
 @pytest.fixture(scope="module")

@@ -139,13 +139,33 @@ def test_nonfinite_command(paper_protocol, robot):
     assert g.stop.tick == 300
 
 
-class FaultyRobot:
-    """Wraps the simulated robot; from tick ``at`` on it reports NaN or raises RobotFault."""
+class ProtocolOnly:
+    """The simulated robot seen only through the Robot protocol (no fused step)."""
 
-    def __init__(self, inner, at, mode):
-        self.inner, self.at, self.mode, self.k = inner, at, mode, 0
+    def __init__(self, inner: MujocoRobot):
+        self.inner = inner
         self.dt, self.limits = inner.dt, inner.limits
         self.gravity_compensated, self.truth = inner.gravity_compensated, inner.truth
+
+    def read(self):
+        return self.inner.read()
+
+    def write(self, tau):
+        self.inner.write(tau)
+
+    def set_handle_force(self, f):
+        self.inner.set_handle_force(f)
+
+    def stop(self):
+        self.inner.stop()
+
+
+class FaultyRobot(ProtocolOnly):
+    """From tick ``at`` on, the wrapped robot reports NaN or raises RobotFault."""
+
+    def __init__(self, inner, at, mode):
+        super().__init__(inner)
+        self.at, self.mode, self.k = at, mode, 0
 
     def read(self):
         s = self.inner.read()
@@ -158,12 +178,6 @@ class FaultyRobot:
             raise RobotFault("communication_constraints_violation")
         self.inner.write(tau)
         self.k += 1
-
-    def set_handle_force(self, f):
-        self.inner.set_handle_force(f)
-
-    def stop(self):
-        self.inner.stop()
 
 
 def test_nonfinite_state_fades_the_torque(paper_protocol, robot):
