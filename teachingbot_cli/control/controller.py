@@ -34,6 +34,7 @@ folder named by a digest of their sources (:mod:`teachingbot_cli.jit_cache`).
 from __future__ import annotations
 
 import contextlib
+import gc
 import time
 from dataclasses import dataclass, field
 
@@ -45,7 +46,15 @@ from teachingbot_cli.control import safety as sf
 from teachingbot_cli.control.config import ControlConfig, ImpedanceConfig, SafetyConfig
 from teachingbot_cli.control.reference import Reference
 from teachingbot_cli.errors import DataError, TBError
-from teachingbot_cli.robot.interface import N_JOINTS, STATE_LAYOUT, FusedStepping, Hand, Robot
+from teachingbot_cli.robot.interface import (
+    N_JOINTS,
+    STATE_LAYOUT,
+    STATE_SIZE,
+    ExternalLoop,
+    FusedStepping,
+    Hand,
+    Robot,
+)
 
 # ----------------------------------------------------------------------------- layouts
 # state buffer offsets (robot.interface.RobotState)
@@ -59,6 +68,7 @@ S_JAC = STATE_LAYOUT["jacobian"][0]
 S_COR = STATE_LAYOUT["coriolis"][0]
 S_GRAV = STATE_LAYOUT["gravity"][0]
 S_MASS = STATE_LAYOUT["mass"][0]
+S_ELAPSED = STATE_LAYOUT["elapsed"][0]
 
 # reference columns: x_d, ẋ_d, ẍ_d, K_d, B_d (3 each), stroke
 R_X, R_V, R_A, R_K, R_B, R_STROKE, R_COLS = 0, 3, 6, 9, 12, 15, 16
@@ -83,7 +93,8 @@ P_HOLD_TICKS = 15
 P_B_HOLD = 16
 P_TRANSPARENT = 17
 P_DTAU_MAX = 18
-P_TAU_MAX = 19
+P_GAP_MAX = 19
+P_TAU_MAX = 20
 P_Q_MIN = P_TAU_MAX + 7
 P_Q_MAX = P_Q_MIN + 7
 P_DQ_MAX = P_Q_MAX + 7
@@ -91,7 +102,10 @@ P_Q0 = P_DQ_MAX + 7
 P_BOX = P_Q0 + 7
 P_K_MIN = P_BOX + 6
 P_K_MAX = P_K_MIN + 3
-P_SIZE = P_K_MAX + 3
+P_V_MAX = P_K_MAX + 3  # the arm's own velocity limits and its position-based envelope
+P_DQ_OFFSET = P_V_MAX + 7
+P_DQ_DECEL = P_DQ_OFFSET + 7
+P_SIZE = P_DQ_DECEL + 7
 
 # controller memory (persists across ticks)
 M_TAU_PREV = 0
@@ -115,7 +129,10 @@ M_STOP_LIMIT = 63
 M_SAT_COUNT = 64
 M_FADE = 65
 M_HAVE_PREV = 66
-M_SIZE = 67
+M_CLOCK = 67  # 1 once tick 0 ran: the robot's clock counts from there
+M_R = 68  # robot ticks since tick 0 (the reference index; = k unless the robot skipped ticks)
+M_STOP_R = 69  # robot tick of the stop (its ramp and hold run on the robot's clock)
+M_SIZE = 70
 
 # log columns
 L_T = 0
@@ -208,6 +225,7 @@ def _begin_stop(k, rule, value, limit, x, mem):
         return
     mem[M_STOP_RULE] = rule
     mem[M_STOP_TICK] = k
+    mem[M_STOP_R] = mem[M_R]
     mem[M_STOP_VALUE] = value
     mem[M_STOP_LIMIT] = limit
     finite = True
@@ -228,7 +246,11 @@ def tick(k, s, ref, p, mem, events, logs, tau, w):
 
     ``ref`` (n × R_COLS) is the reference, ``p`` the parameters, ``mem`` the controller's
     memory, ``events`` the safety event table, ``logs`` the log (row k is written), ``w``
-    scratch.
+    scratch. ``k`` counts executed ticks; time runs on the robot's clock: the state's
+    ``elapsed`` (whole periods) advances the reference, the ramps and the logged time, and
+    divides the velocity difference of the acceleration estimate. Tick 0 is the first state
+    of the control: its elapsed time is not counted, and the previous command is taken to be
+    the torque the robot measures (τ_J, less gravity where the robot adds it itself).
     """
     n = N_JOINTS
     log = logs[k]
@@ -247,6 +269,24 @@ def tick(k, s, ref, p, mem, events, logs, tau, w):
     step = p[P_DTAU_STEP]
     add_g = p[P_ADD_GRAVITY] > 0.0
 
+    # ---- the robot's clock: whole periods since the previous state (none before tick 0)
+    elapsed = s[S_ELAPSED]
+    if mem[M_CLOCK] == 0.0:
+        mem[M_CLOCK] = 1.0
+        periods = 0.0
+        for i in range(n):  # the first command starts from what the arm applies now
+            t_meas = tau_j[i] - (0.0 if add_g else grav[i])
+            tau_prev[i] = t_meas if np.isfinite(t_meas) else 0.0
+    else:
+        periods = np.floor(elapsed / dt + 0.5) if np.isfinite(elapsed) else 1.0
+        if periods < 1.0:
+            periods = 1.0
+    mem[M_R] += periods
+    r_k = mem[M_R]
+    if np.isnan(mem[M_STOP_R]):  # a stop begun outside the kernel before this tick
+        mem[M_STOP_R] = r_k
+    el = periods * dt if periods > 0.0 else dt
+
     # ---- non-finite state: the law cannot be evaluated, fade to the compensation torque
     if mem[M_FADE] == 0.0 and not sf.all_finite(s):
         sf.record(events, sf.NONFINITE_STATE, k, np.nan, np.nan)
@@ -254,16 +294,17 @@ def tick(k, s, ref, p, mem, events, logs, tau, w):
             _begin_stop(k, sf.NONFINITE_STATE, np.nan, np.nan, x, mem)
         else:  # already stopping: keep the stop's reason, fade from here
             mem[M_STOP_TICK] = k
+            mem[M_STOP_R] = r_k
         mem[M_FADE] = 1.0
     stopped = mem[M_STOP_RULE] >= 0
-    since = k - mem[M_STOP_TICK]
+    since = r_k - mem[M_STOP_R]
     if mem[M_FADE] > 0.0:
         for i in range(n):
             tau[i] = mem[M_TAU_SAFE + i]
         sf.rate_limit(tau, tau_prev, step)
         for i in range(n):
             tau_prev[i] = tau[i]
-        _log_row(log, k * dt, x, vel, mem[M_XSTOP:M_XSTOP + 3], _ZERO3, _ZERO3, _ZERO3,
+        _log_row(log, r_k * dt, x, vel, mem[M_XSTOP:M_XSTOP + 3], _ZERO3, _ZERO3, _ZERO3,
                  mem[M_FHAT:M_FHAT + 3], tau, 2.0)
         return DONE if since >= p[P_RAMP_TICKS] + p[P_HOLD_TICKS] else STOPPING
 
@@ -282,7 +323,7 @@ def tick(k, s, ref, p, mem, events, logs, tau, w):
     for i in range(n):
         acc = cor[i] + grav[i] - tau_j[i]
         for j in range(n):
-            acc += mass[i, j] * (dq[j] - mem[M_DQ_PREV + j]) / dt
+            acc += mass[i, j] * (dq[j] - mem[M_DQ_PREV + j]) / el
         t0[i] = acc
     b6 = w[W_VEC6:W_VEC6 + 6]
     for r in range(6):
@@ -304,7 +345,10 @@ def tick(k, s, ref, p, mem, events, logs, tau, w):
                                         p[P_Q_MARGIN])
         if v > 0.0:
             _begin_stop(k, sf.JOINT_POSITION, v, 0.0, x, mem)
-        r = sf.joint_velocity_ratio(dq, p[P_DQ_MAX:P_DQ_MAX + n])
+        r = sf.joint_velocity_envelope_ratio(
+            q, dq, p[P_DQ_MAX:P_DQ_MAX + n], p[P_V_MAX:P_V_MAX + n],
+            p[P_DQ_OFFSET:P_DQ_OFFSET + n], p[P_DQ_DECEL:P_DQ_DECEL + n],
+            p[P_Q_MIN:P_Q_MIN + n], p[P_Q_MAX:P_Q_MAX + n])
         if r > 1.0:
             _begin_stop(k, sf.JOINT_VELOCITY, r, 1.0, x, mem)
         v = sf.box_violation(x, p[P_BOX:P_BOX + 6])
@@ -313,11 +357,13 @@ def tick(k, s, ref, p, mem, events, logs, tau, w):
         f = np.sqrt(fhat[0] ** 2 + fhat[1] ** 2 + fhat[2] ** 2)
         if f > p[P_F_MAX]:
             _begin_stop(k, sf.FORCE_LIMIT, f, p[P_F_MAX], x, mem)
+        if elapsed > p[P_GAP_MAX] and periods > 0.0:
+            _begin_stop(k, sf.TICK_GAP, elapsed, p[P_GAP_MAX], x, mem)
         stopped = mem[M_STOP_RULE] >= 0
         since = 0.0
 
     # ---- this tick's target: the reference, or the safe-stop blend
-    kk = min(k, ref.shape[0] - 1)
+    kk = min(int(r_k), ref.shape[0] - 1)
     xd = w[W_XD:W_XD + 3]
     vd = w[W_VD:W_VD + 3]
     kd = w[W_K:W_K + 3]
@@ -383,7 +429,7 @@ def tick(k, s, ref, p, mem, events, logs, tau, w):
         wrench[3 + a] = p[P_K_ROT] * 0.5 * acc - p[P_D_ROT] * vel[3 + a]
 
     # ---- joint torques: ρ (Jᵀ wrench + N τ₀) + τ_ff + c (+ g)
-    rho = sf.smoothstep(k / p[P_START_TICKS]) if p[P_START_TICKS] > 0.0 else 1.0
+    rho = sf.smoothstep(r_k / p[P_START_TICKS]) if p[P_START_TICKS] > 0.0 else 1.0
     for i in range(n):
         t0[i] = p[P_K_NULL] * (p[P_Q0 + i] - q[i]) - p[P_D_NULL] * dq[i]
     for r in range(6):
@@ -436,10 +482,10 @@ def tick(k, s, ref, p, mem, events, logs, tau, w):
     for i in range(n):
         tau_prev[i] = tau[i]
 
-    _log_row(log, k * dt, x, vel, xd, vd, kd, bd, fhat, tau,
+    _log_row(log, r_k * dt, x, vel, xd, vd, kd, bd, fhat, tau,
              1.0 if mem[M_STOP_RULE] >= 0 else 0.0)
     if mem[M_STOP_RULE] >= 0:
-        if k - mem[M_STOP_TICK] >= p[P_RAMP_TICKS] + p[P_HOLD_TICKS]:
+        if r_k - mem[M_STOP_R] >= p[P_RAMP_TICKS] + p[P_HOLD_TICKS]:
             return DONE
         return STOPPING
     return RUNNING
@@ -490,6 +536,12 @@ class ControlSettings:
         p[P_Q_MIN:P_Q_MIN + 7] = robot.limits.q_min
         p[P_Q_MAX:P_Q_MAX + 7] = robot.limits.q_max
         p[P_DQ_MAX:P_DQ_MAX + 7] = np.minimum(sa.dq_max_rad_s, robot.limits.dq_max)
+        p[P_V_MAX:P_V_MAX + 7] = robot.limits.dq_max
+        p[P_DQ_OFFSET:P_DQ_OFFSET + 7] = robot.limits.dq_offset
+        p[P_DQ_DECEL:P_DQ_DECEL + 7] = robot.limits.dq_decel
+        # the longest time between two states the robot tolerates (a real arm's loop is paced
+        # by the robot; a simulation never skips a tick)
+        p[P_GAP_MAX] = float(getattr(robot, "max_gap_s", np.inf))
         p[P_Q0:P_Q0 + 7] = posture
         half_x = self.workspace_m[0] / 2 + sa.workspace_margin_m
         half_y = self.workspace_m[1] / 2 + sa.workspace_margin_m
@@ -511,7 +563,11 @@ class GuidedWriting:
     ``pen_down``. In simulation also ``hand_force`` and ``contact_force`` (the truth, N) —
     ``None`` on a real robot. ``pen_path`` is what the pen wrote. ``stop`` is the safety event
     that ended the trial (``None`` when the reference ran to its end); ``events`` every rule
-    that acted. ``compute_us`` holds the controller's compute time per tick when timed.
+    that acted. ``compute_us`` holds the controller's compute time per tick when timed;
+    ``client_us`` the client's whole time per tick on a robot that paces the loop (from its
+    state arriving to the command leaving: conversion, model, tick; ``None`` in simulation).
+    ``t`` runs on the robot's clock, so a skipped tick shows as a 2 ms step. ``tau_start`` is
+    the torque the arm applied before tick 0, which the first command starts from.
     """
 
     dt: float
@@ -531,6 +587,8 @@ class GuidedWriting:
     events: list[sf.SafetyEvent]
     stop: sf.SafetyEvent | None
     compute_us: np.ndarray | None = field(default=None, repr=False)
+    client_us: np.ndarray | None = field(default=None, repr=False)
+    tau_start: np.ndarray | None = field(default=None, repr=False)
 
     @property
     def completed(self) -> bool:
@@ -599,92 +657,155 @@ def _reference_array(reference: Reference) -> np.ndarray:
     return arr
 
 
-def _run(robot: Robot, ref: np.ndarray, n_ticks: int, hand: Hand | None, settings: ControlSettings,
-         transparent: bool, time_ticks: bool) -> GuidedWriting:
+@dataclass
+class LoopArrays:
+    """The loop's working memory, allocated before tick 0: the log (one row per tick), the
+    safety event table, the controller's memory and ``progress`` = [ticks done, finished].
+    They may live in shared memory, so that a watchdog outside the loop's process can read what
+    was recorded even when that process has to be killed (``robot.franka``)."""
+
+    log: np.ndarray
+    events: np.ndarray
+    mem: np.ndarray
+    progress: np.ndarray
+
+    @staticmethod
+    def sizes(n_max: int) -> tuple[int, ...]:
+        """Float64 counts of log, events, mem and progress (in this order)."""
+        return n_max * L_COLS, sf.N_RULES * 4, M_SIZE, 2
+
+    @classmethod
+    def within(cls, buf: np.ndarray, n_max: int) -> LoopArrays:
+        """Views into one float64 buffer of at least ``sum(sizes(n_max))`` values."""
+        parts, offset = [], 0
+        for size in cls.sizes(n_max):
+            parts.append(buf[offset:offset + size])
+            offset += size
+        log, events, mem, progress = parts
+        return cls(log.reshape(n_max, L_COLS), events.reshape(sf.N_RULES, 4), mem, progress)
+
+    @classmethod
+    def allocate(cls, n_max: int) -> LoopArrays:
+        return cls.within(np.zeros(sum(cls.sizes(n_max))), n_max)
+
+    def reset(self) -> None:
+        self.log[:] = np.nan
+        self.events[:] = sf.new_event_table()
+        self.mem[:] = 0.0
+        self.mem[M_STOP_RULE] = -1.0
+        self.mem[M_STOP_TICK] = -1.0
+        self.progress[:] = 0.0
+
+
+def loop_length(settings: ControlSettings, robot: Robot, n_ticks: int) -> int:
+    """Rows the loop may need: the reference's ticks, a whole stop ramp and hold, two more."""
     dt = robot.dt
-    try:
-        state = robot.read()
-    except Exception as e:  # a backend that cannot even report its state
-        return _fault_result(dt, e)
-    posture = state.q.copy()
-    p = settings.parameters(robot, posture, transparent)
-    mem = np.zeros(M_SIZE)
-    mem[M_STOP_RULE] = -1.0
-    mem[M_STOP_TICK] = -1.0
-    events = sf.new_event_table()
-    n_max = n_ticks + int(p[P_RAMP_TICKS] + p[P_HOLD_TICKS]) + 2
-    log = np.full((n_max, L_COLS), np.nan)
+    sa = settings.safety
+    return n_ticks + max(1, round(sa.stop_ramp_s / dt)) + round(sa.stop_hold_s / dt) + 2
+
+
+def _run(robot: Robot, ref: np.ndarray, n_ticks: int, hand: Hand | None, settings: ControlSettings,
+         transparent: bool, time_ticks: bool, arrays: LoopArrays | None = None) -> GuidedWriting:
+    if isinstance(robot, ExternalLoop):  # the loop runs in the robot's own process
+        return robot.run_loop(ref, n_ticks, settings, transparent)
+    dt = robot.dt
+    p = settings.parameters(robot, np.zeros(N_JOINTS), transparent)  # posture: at tick 0
+    n_max = loop_length(settings, robot, n_ticks)
+    arrays = arrays or LoopArrays.allocate(n_max)
+    arrays.reset()
+    log, events, mem, progress = arrays.log, arrays.events, arrays.mem, arrays.progress
     truth_src = getattr(robot, "truth", None)
     truth = np.zeros((n_max, 7)) if truth_src is not None else None
     timing = np.zeros(n_max) if time_ticks else None
     tau = np.zeros(N_JOINTS)
     w = np.zeros(W_SIZE)
-    buf = state.buf
-    x_view, v_view = state.tip_pos, state.tip_vel[:3]
     set_force = getattr(robot, "set_handle_force", None) if hand is not None else None
     if set_force is None:
         hand = None
     no_force = np.zeros(3)
     hand_f = no_force
-    # a simulated robot may run the tick and its step in one native call (same results)
-    step = (robot.fused_stepper(ref, p, mem, events, log, tau, w, truth)
-            if isinstance(robot, FusedStepping) and truth is not None and not time_ticks
-            else None)
     perf = time.perf_counter_ns
     fault = ""
     fault_rule = -1
     k = 0
-    # compile (or load the cached build) before the first real tick, on copies
-    tick(0, buf, ref, p, mem.copy(), events.copy(), log.copy(), tau.copy(), w.copy())
-    while k < n_max:
-        # the hand acts on the state of tick k, whatever torque the controller sends in it
-        if hand is not None:
-            try:
-                hand_f = hand.force(k * dt, x_view, v_view)
-                if hand_f.shape != (3,):
-                    raise ValueError(f"the hand's force has shape {hand_f.shape}, not (3,)")
-                if step is None:
-                    set_force(hand_f)
-            except Exception as e:  # the hand model failed: stop, never raise into the caller
-                fault, fault_rule = f"{type(e).__name__}: {e}", sf.HAND_FAULT
-                hand, hand_f = None, no_force
-                _begin_stop(k, sf.HAND_FAULT, np.nan, np.nan, x_view, mem)
-                if step is None:  # the fused step takes hand_f itself
-                    with contextlib.suppress(Exception):  # a failing robot shows in write()
-                        set_force(no_force)
-        try:
-            if step is not None:
-                code = step(k, hand_f)
-            else:
-                if time_ticks:
-                    t0 = perf()
-                    code = tick(k, buf, ref, p, mem, events, log, tau, w)
-                    timing[k] = (perf() - t0) * 1e-3
-                else:
-                    code = tick(k, buf, ref, p, mem, events, log, tau, w)
-                robot.write(tau)
-                if truth is not None:
-                    truth[k] = truth_src
-                robot.read()
-        except Exception as e:  # robot fault: record it, the robot can take no more commands
-            fault, fault_rule = f"{type(e).__name__}: {e}", sf.ROBOT_FAULT
-            sf.record(events, sf.ROBOT_FAULT, k, np.nan, np.nan)
-            if mem[M_STOP_RULE] < 0:
-                mem[M_STOP_RULE], mem[M_STOP_TICK] = sf.ROBOT_FAULT, k
-                mem[M_STOP_VALUE] = mem[M_STOP_LIMIT] = np.nan
-            k += 1
-            break
-        k += 1
-        if code == DONE or (code == RUNNING and k >= n_ticks):
-            break
+    # compile (or load the cached build) before the robot's control starts, on copies
+    tick(0, np.zeros(STATE_SIZE), ref, p, mem.copy(), events.copy(), log.copy(), tau.copy(),
+         w.copy())
+    gc_was_enabled = gc.isenabled()
+    gc.disable()  # no collector pauses inside a writing (the loop allocates no containers)
     try:
-        robot.stop()
-    except Exception as e:
-        if not fault:
-            fault, fault_rule = f"{type(e).__name__}: {e}", sf.ROBOT_FAULT
+        try:
+            state = getattr(robot, "begin", robot.read)()  # the state right before tick 0
+        except Exception as e:  # a backend that cannot even start or report its state
+            return _fault_result(dt, e)
+        buf = state.buf
+        p[P_Q0:P_Q0 + N_JOINTS] = state.q  # the posture the null space holds
+        tau_start = state.tau_J - (0.0 if p[P_ADD_GRAVITY] > 0.0 else state.gravity)
+        x_view, v_view = state.tip_pos, state.tip_vel[:3]
+        # a simulated robot may run the tick and its step in one native call (same results)
+        step = (robot.fused_stepper(ref, p, mem, events, log, tau, w, truth)
+                if isinstance(robot, FusedStepping) and truth is not None and not time_ticks
+                else None)
+        while k < n_max:
+            # the hand acts on the state of tick k, whatever torque the controller sends in it
+            if hand is not None:
+                try:
+                    hand_f = hand.force(k * dt, x_view, v_view)
+                    if hand_f.shape != (3,):
+                        raise ValueError(f"the hand's force has shape {hand_f.shape}, not (3,)")
+                    if step is None:
+                        set_force(hand_f)
+                except Exception as e:  # the hand model failed: stop, never raise into the caller
+                    fault, fault_rule = f"{type(e).__name__}: {e}", sf.HAND_FAULT
+                    hand, hand_f = None, no_force
+                    if mem[M_STOP_RULE] < 0:
+                        _begin_stop(k, sf.HAND_FAULT, np.nan, np.nan, x_view, mem)
+                        mem[M_STOP_R] = np.nan  # its ramp starts on tick k's robot clock
+                    if step is None:  # the fused step takes hand_f itself
+                        with contextlib.suppress(Exception):  # a failing robot shows in write()
+                            set_force(no_force)
+            try:
+                if step is not None:
+                    code = step(k, hand_f)
+                else:
+                    if time_ticks:
+                        t0 = perf()
+                        code = tick(k, buf, ref, p, mem, events, log, tau, w)
+                        timing[k] = (perf() - t0) * 1e-3
+                    else:
+                        code = tick(k, buf, ref, p, mem, events, log, tau, w)
+                    robot.write(tau)
+                    if truth is not None:
+                        truth[k] = truth_src
+                    robot.read()
+            except Exception as e:  # robot fault: record it, the robot can take no more commands
+                fault, fault_rule = f"{type(e).__name__}: {e}", sf.ROBOT_FAULT
+                sf.record(events, sf.ROBOT_FAULT, k, np.nan, np.nan)
+                if mem[M_STOP_RULE] < 0:
+                    mem[M_STOP_RULE], mem[M_STOP_TICK] = sf.ROBOT_FAULT, k
+                    mem[M_STOP_VALUE] = mem[M_STOP_LIMIT] = np.nan
+                k += 1
+                progress[0] = k
+                break
+            k += 1
+            progress[0] = k
+            if code == DONE or (code == RUNNING and mem[M_R] >= n_ticks - 1):
+                break  # stopped and held, or the reference ran out (on the robot's clock)
+        try:
+            robot.stop()
+        except Exception as e:
+            if not fault:
+                fault, fault_rule = f"{type(e).__name__}: {e}", sf.ROBOT_FAULT
+    finally:
+        if gc_was_enabled:
+            gc.enable()
+    progress[0], progress[1] = k, 1.0
+    client = getattr(robot, "client_us", None)
     return _result(robot, settings, log[:k], truth[:k] if truth is not None else None,
                    timing[:k] if timing is not None else None, events, mem,
-                   fault if fault_rule == int(mem[M_STOP_RULE]) else "")
+                   fault if fault_rule == int(mem[M_STOP_RULE]) else "",
+                   client_us=None if client is None else client[:k].copy(),
+                   tau_start=tau_start.copy())
 
 
 def _fault_result(dt: float, e: Exception) -> GuidedWriting:
@@ -696,7 +817,8 @@ def _fault_result(dt: float, e: Exception) -> GuidedWriting:
                          [stop], stop)
 
 
-def _result(robot, settings, log, truth, timing, events, mem, message) -> GuidedWriting:
+def _result(robot, settings, log, truth, timing, events, mem, message, *,
+            client_us=None, tau_start=None) -> GuidedWriting:
     dt = robot.dt
     t = log[:, L_T]
     x = log[:, L_X:L_X + 3]
@@ -707,7 +829,7 @@ def _result(robot, settings, log, truth, timing, events, mem, message) -> Guided
     min_ticks = max(1, round(settings.control.pen_debounce_s / dt))
     stop_rule = int(mem[M_STOP_RULE])
     evs = sf.events_from_table(events, dt, stop_rule, int(mem[M_STOP_TICK]),
-                               float(mem[M_STOP_VALUE]), float(mem[M_STOP_LIMIT]), message)
+                               float(mem[M_STOP_VALUE]), float(mem[M_STOP_LIMIT]), message, t)
     stop = next((e for e in evs if sf.RULE_CODES[e.rule] == stop_rule), None)
     return GuidedWriting(
         dt=dt, t=t, x=x, v=log[:, L_V:L_V + 3], x_d=log[:, L_XD:L_XD + 3],
@@ -716,7 +838,7 @@ def _result(robot, settings, log, truth, timing, events, mem, message) -> Guided
         pen_path=pen_path_from(t, x, pen_down, min_ticks),
         hand_force=truth[:, 0:3] if truth is not None else None,
         contact_force=truth[:, 3:6] if truth is not None else None,
-        events=evs, stop=stop, compute_us=timing)
+        events=evs, stop=stop, compute_us=timing, client_us=client_us, tau_start=tau_start)
 
 
 def run_guided_writing(robot: Robot, reference: Reference, hand: Hand | None = None, *,

@@ -6,8 +6,10 @@ Two kinds of rule (``docs/robot.md``):
   clamp K_d ∈ [K_min, K_max], the bound on the tracking error |x − x_d| the law sees, per-joint
   torque saturation and the torque-rate limit |Δτ| ≤ τ̇_max T_s (1 N·m per tick on the FR3);
   a torque held at its limit for longer than ``max_saturation_s`` becomes a stop;
-- **stops** end the trial: the workspace box, the interaction-force limit, joint position and
-  velocity limits, non-finite state or command, and a faulting robot backend.
+- **stops** end the trial: the workspace box, the interaction-force limit, joint position
+  limits, the joint velocity limit (the FR3's position-dependent envelope, scaled like the
+  protocol's constant limit), a gap in the robot's clock longer than the robot allows,
+  non-finite state or command, and a faulting robot backend.
 
 A stop never steps the torque. From the stop tick the law blends, with a smoothstep s(t) over
 ``stop_ramp_s``, from the last commanded impedance to a hold at the stop position:
@@ -38,7 +40,8 @@ NONFINITE_STATE = 8
 NONFINITE_COMMAND = 9
 ROBOT_FAULT = 10
 HAND_FAULT = 11
-N_RULES = 12
+TICK_GAP = 12
+N_RULES = 13
 
 RULES: dict[int, tuple[str, str, str]] = {
     TORQUE_LIMIT: ("torque_limit", "limit", "N·m"),
@@ -53,6 +56,7 @@ RULES: dict[int, tuple[str, str, str]] = {
     NONFINITE_COMMAND: ("nonfinite_command", "stop", ""),
     ROBOT_FAULT: ("robot_fault", "stop", ""),
     HAND_FAULT: ("hand_fault", "stop", ""),
+    TICK_GAP: ("tick_gap", "stop", "s"),
 }
 RULE_CODES = {name: code for code, (name, _, _) in RULES.items()}
 
@@ -93,8 +97,11 @@ def new_event_table() -> np.ndarray:
 
 
 def events_from_table(table: np.ndarray, dt: float, stop_rule: int, stop_tick: int,
-                      stop_value: float, stop_limit: float, message: str = "") -> list[SafetyEvent]:
-    """The event table of a trial as :class:`SafetyEvent` s; a stop carries its own value."""
+                      stop_value: float, stop_limit: float, message: str = "",
+                      times: np.ndarray | None = None) -> list[SafetyEvent]:
+    """The event table of a trial as :class:`SafetyEvent` s; a stop carries its own value.
+    ``times`` (the log's time per executed tick) dates the events when the robot's clock
+    skipped ticks; without it an event at tick k is at k·dt."""
     out = []
     for code in range(N_RULES):
         count = int(table[code, EV_COUNT])
@@ -108,7 +115,8 @@ def events_from_table(table: np.ndarray, dt: float, stop_rule: int, stop_tick: i
             tick, value, limit = int(table[code, EV_FIRST]), table[code, EV_WORST], table[code, EV_LIMIT]
         if code == stop_rule:
             kind = "stop"
-        out.append(SafetyEvent(name, kind, tick, tick * dt, count, float(value), float(limit),
+        t = float(times[tick]) if times is not None and 0 <= tick < len(times) else tick * dt
+        out.append(SafetyEvent(name, kind, tick, t, count, float(value), float(limit),
                                unit, message if code == stop_rule else ""))
     return sorted(out, key=lambda e: e.tick)
 
@@ -219,6 +227,44 @@ def joint_velocity_ratio(dq, dq_max):
     worst = 0.0
     for i in range(dq.shape[0]):
         worst = max(worst, abs(dq[i]) / dq_max[i])
+    return worst
+
+
+@njit(cache=True)
+def velocity_envelope(dist, v_max, offset, decel):
+    """The FR3's speed limit towards a position limit ``dist`` rad away:
+    min(v_max, max(0, −offset + √(2 decel dist))) (rad/s; 0 at and past the limit)."""
+    if dist <= 0.0:
+        return 0.0
+    v = -offset + np.sqrt(2.0 * decel * dist)
+    if v < 0.0:
+        return 0.0
+    return v if v < v_max else v_max
+
+
+@njit(cache=True)
+def joint_velocity_envelope_ratio(q, dq, dq_max, v_max, offset, decel, q_min, q_max):
+    """max_i of q̇_i over its limit in its direction of motion (> 1: violated).
+
+    The limit is the FR3's position-dependent envelope (:func:`velocity_envelope` towards the
+    limit the joint moves to), scaled by ``dq_max / v_max`` so that far from the limits it is
+    the constant ``dq_max`` (a fraction of the arm's ``v_max``) and near them it falls like the
+    arm's own. A joint moving towards a limit it is already at gives a huge ratio (limit 0)."""
+    worst = 0.0
+    for i in range(dq.shape[0]):
+        v = dq[i]
+        if v > 0.0:
+            lim = velocity_envelope(q_max[i] - q[i], v_max[i], offset[i], decel[i])
+        elif v < 0.0:
+            lim = velocity_envelope(q[i] - q_min[i], v_max[i], offset[i], decel[i])
+            v = -v
+        else:
+            continue
+        # far from the limits exactly the constant limit (the same numbers as a constant rule)
+        lim = dq_max[i] if lim >= v_max[i] else lim * (dq_max[i] / v_max[i])
+        r = v / lim if lim > 1e-12 else v * 1e12
+        if r > worst:
+            worst = r
     return worst
 
 

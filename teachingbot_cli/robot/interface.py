@@ -43,13 +43,21 @@ class Hand(Protocol):
 
 @dataclass(frozen=True)
 class JointLimits:
-    """Per-joint limits of the arm (FR3 specification): rad, rad/s, N·m, N·m/s."""
+    """Per-joint limits of the arm (FR3 specification): rad, rad/s, N·m, N·m/s.
+
+    The FR3's joint velocity limit depends on the position: towards the upper limit
+    q̇ ≤ min(dq_max, −dq_offset + √(2 dq_decel (q_max − q))), towards the lower one the mirror
+    image (Franka's "position-based velocity limits", rad/s and rad/s²); the arm's reflex checks
+    the measured velocity against it.
+    """
 
     q_min: np.ndarray
     q_max: np.ndarray
     dq_max: np.ndarray
     tau_max: np.ndarray
     dtau_max: np.ndarray
+    dq_offset: np.ndarray
+    dq_decel: np.ndarray
 
 
 # Layout of RobotState.buf: name -> (offset, shape). One flat float64 buffer, so that the 1 kHz
@@ -65,6 +73,7 @@ _FIELDS: tuple[tuple[str, tuple[int, ...]], ...] = (
     ("coriolis", (N_JOINTS,)),
     ("gravity", (N_JOINTS,)),
     ("mass", (N_JOINTS, N_JOINTS)),
+    ("elapsed", (1,)),
 )
 
 
@@ -88,7 +97,10 @@ class RobotState:
     rad/s), ``jacobian`` (6×7, linear rows first: ``tip_vel = jacobian @ dq``). Joint-space:
     ``q`` (rad), ``dq`` (rad/s), ``tau_J`` (measured link-side joint torques, N·m, including the
     gravity load, as the FR3 reports them), ``coriolis`` (c(q, q̇) = C(q, q̇)q̇, N·m), ``gravity``
-    (g(q), N·m), ``mass`` (M(q), kg·m²). ``t`` is the robot's time of this state, seconds.
+    (g(q), N·m), ``mass`` (M(q), kg·m²). ``elapsed`` (one value) is the robot's time since the
+    previous state, seconds: exactly ``dt`` in simulation; on the FR3 what ``readOnce`` reports
+    (0 for the first state of a control, a multiple of 1 ms after missed cycles). ``t`` is the
+    robot's time of this state, seconds.
 
     All fields are views into one preallocated buffer ``buf``; nothing is allocated per tick.
     """
@@ -107,10 +119,13 @@ class RobotState:
 class Robot(Protocol):
     """A torque-controlled 7-joint arm with a pen, ticking every ``dt`` seconds.
 
-    Per tick the caller does ``state = read()`` then ``write(tau)``; ``write`` sends the joint
-    torque command for this tick and the robot advances to the next one. ``read`` returns the
-    same :class:`RobotState` object every tick, updated in place (the 1 kHz loop holds on to its
-    buffer). ``tau`` excludes
+    A control loop starts with ``state = begin()``: the state right before tick 0 (on the FR3
+    torque control starts there, so tick 0 never sees a stale state). Then per tick the caller
+    computes on ``state`` and calls ``write(tau)`` then ``read()``: ``write`` sends the joint
+    torque command for this tick, ``read`` waits for the robot's next state (paced by the robot,
+    which may have advanced by more than ``dt``: ``state.elapsed``). ``read`` and ``begin``
+    return the same :class:`RobotState` object every tick, updated in place (the 1 kHz loop
+    holds on to its buffer). A robot without ``begin`` is read instead. ``tau`` excludes
     gravity when ``gravity_compensated`` (the FR3 adds g(q) itself). A backend that fails raises
     :class:`teachingbot_cli.errors.RobotFault` from ``read``/``write``; the controller records
     that as a stop. ``stop`` ends torque control (the robot holds still on its own).
@@ -119,6 +134,8 @@ class Robot(Protocol):
     dt: float
     limits: JointLimits
     gravity_compensated: bool
+
+    def begin(self) -> RobotState: ...
 
     def read(self) -> RobotState: ...
 
@@ -157,3 +174,13 @@ class FusedStepping(Protocol):
     def fused_stepper(self, ref: np.ndarray, p: np.ndarray, mem: np.ndarray,
                       events: np.ndarray, logs: np.ndarray, tau: np.ndarray, w: np.ndarray,
                       truth_log: np.ndarray) -> Callable[[int, np.ndarray], int] | None: ...
+
+
+@runtime_checkable
+class ExternalLoop(Protocol):
+    """Optional: a robot whose 1 kHz loop runs in a process of its own (the FR3 through
+    libfranka, whose calls block without timeouts: only a watchdog outside that process can
+    end a loop that stopped answering). ``run_loop`` takes what ``control.controller._run``
+    takes and returns its ``GuidedWriting``; nothing of the loop happens in the caller."""
+
+    def run_loop(self, ref: np.ndarray, n_ticks: int, settings, transparent: bool): ...

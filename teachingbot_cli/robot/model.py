@@ -39,6 +39,8 @@ def fr3_limits() -> JointLimits:
         dq_max=m.numeric("dq_max").data.copy(),
         tau_max=m.jnt_actfrcrange[ids, 1].copy(),
         dtau_max=m.numeric("dtau_max").data.copy(),
+        dq_offset=m.numeric("dq_offset").data.copy(),
+        dq_decel=m.numeric("dq_decel").data.copy(),
     )
 
 

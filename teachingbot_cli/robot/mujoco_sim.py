@@ -324,6 +324,7 @@ class MujocoRobot:
         self.gravity_compensated = robot.gravity_compensated
         self.frame = WorkspaceFrame.from_config(scene)
         self.state = RobotState()
+        self.state.elapsed[0] = self.dt  # a simulated tick is exactly one period
         self.truth = np.zeros(TRUTH_SIZE)
         self._hand = np.zeros(3)
         self._own = np.zeros(B_SIZE)
@@ -429,6 +430,9 @@ class MujocoRobot:
         return self.frame.to_base(p_ws)
 
     # --------------------------------------------------------------- Robot protocol
+    def begin(self) -> RobotState:
+        return self.read()
+
     def read(self) -> RobotState:
         self.state.t = self.data.time
         return self.state

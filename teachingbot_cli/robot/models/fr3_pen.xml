@@ -23,7 +23,10 @@
   Geometry is simple capsules (visual only); the only colliding geom is the pen tip.
   Sites: "pen_tip" (lowest point of the tip sphere; the controlled point) and "handle" (where
   the learner's hand force is applied). The pen points along the flange z axis.
-  The velocity limits are kept in the custom numeric "dq_max" (MJCF has no joint velocity limit).
+  The velocity limits are kept in the custom numeric "dq_max" (MJCF has no joint velocity limit),
+  with the FR3's position-based velocity limit: towards a position limit the joint may move at
+  most -dq_offset + sqrt(2 dq_decel d), d the distance to that limit (rad/s, rad/s^2; Franka's
+  FR3 limits as libfranka publishes them, "position_based_velocity_limits").
 -->
 <mujoco model="fr3_pen">
   <compiler angle="radian" autolimits="true"/>
@@ -31,6 +34,8 @@
   <custom>
     <numeric name="dq_max" data="2.62 2.62 2.62 2.62 5.26 4.18 5.26"/>
     <numeric name="dtau_max" data="1000 1000 1000 1000 1000 1000 1000"/>
+    <numeric name="dq_offset" data="0.30 0.20 0.20 0.30 0.35 0.35 0.35"/>
+    <numeric name="dq_decel" data="6.0 2.585 3.5 4.0 17.0 5.5 17.0"/>
   </custom>
 
   <worldbody>
