@@ -64,7 +64,9 @@ class PinocchioArm:
     in the file (the tests check them against MuJoCo).
     """
 
-    def __init__(self, armature: np.ndarray | None = None, path: Path = ARM_MODEL):
+    def __init__(self, armature: np.ndarray | None = None, path: Path = ARM_MODEL,
+                 tip_offset: np.ndarray | None = None):
+        """``tip_offset`` (flange frame, m) replaces the file's pen tip: a real pen holder."""
         import pinocchio as pin
 
         self.pin = pin
@@ -75,6 +77,8 @@ class PinocchioArm:
             self.model.armature = np.asarray(armature, dtype=float).copy()
         for site in (TIP_SITE, HANDLE_SITE):
             body, pos, quat = _site_in_body(path, site)
+            if site == TIP_SITE and tip_offset is not None:  # the pen body sits on the flange
+                pos, quat = np.asarray(tip_offset, dtype=float), np.array([1.0, 0.0, 0.0, 0.0])
             body_frame = self.model.frames[self.model.getFrameId(body)]
             local = pin.SE3(pin.Quaternion(*quat).matrix(), pos)
             placement = body_frame.placement * local
