@@ -31,8 +31,8 @@ import subprocess
 import sys
 import tempfile
 import time
-from multiprocessing.connection import Connection
 from dataclasses import dataclass
+from multiprocessing.connection import Connection
 from pathlib import Path
 from typing import Any
 
@@ -538,8 +538,7 @@ class FrankaArm:
             gw = _result(self, settings, np.array(arrays.log[:k]), None, None,
                          np.array(arrays.events), np.array(arrays.mem), message,
                          client_us=client, tau_start=tau_start)
-            del arrays, buf
-        finally:
+        finally:  # (a mapped file can be unlinked; the mapping goes with the arrays)
             Path(path).unlink(missing_ok=True)
         if gw.stop is not None and gw.stop.rule == "robot_fault":
             self.fault = self.fault or gw.stop.message
