@@ -27,12 +27,32 @@ class ParticipantParts:
     operator: Any
 
 
-def robot_factory(protocol, robot: str) -> Callable[[], Any]:
-    """A factory that connects to (or builds) the robot once and then returns the same one: the
-    study and a robot-pen-path source share one arm."""
-    if robot == "sim":
-        made: list[Any] = []
+def robot_spec(robot: str | None, lab: str | None) -> str:
+    """Which robot a session uses: ``--robot``, else the lab file's connection, else ``sim``."""
+    if robot:
+        return robot
+    if lab:
+        from teachingbot_cli.robot.lab import load_lab
 
+        return load_lab(lab).robot.connection
+    return "sim"
+
+
+def robot_factory(protocol, robot: str | None = "sim", lab: str | None = None,
+                  faults=None) -> Callable[[], Any]:
+    """A factory that connects to (or builds) the robot once and then returns the same one: the
+    study and a robot-pen-path source share one arm.
+
+    ``robot`` is ``sim`` (the MuJoCo scene of the protocol) or ``franka:HOST`` (the FR3 through
+    pylibfranka, which needs the ``lab`` file: pen holder, tip, collision thresholds and the
+    calibrated sheet); without ``robot`` the lab file's ``[robot] connection`` is used, and
+    without either the simulation. Everything is checked here, before anything connects."""
+    from teachingbot_cli.robot.lab import load_lab
+
+    lab_cfg = load_lab(lab) if lab else None
+    spec = robot_spec(robot, lab)
+    made: list[Any] = []
+    if spec == "sim":
         def make():
             if not made:
                 from teachingbot_cli.robot.mujoco_sim import MujocoRobot
@@ -41,13 +61,33 @@ def robot_factory(protocol, robot: str) -> Callable[[], Any]:
             return made[0]
 
         return make
-    raise TBError(f"robot backend {robot!r} is not available: use --robot sim (the FR3 backend "
-                  "over pylibfranka is not part of this release)")
+    kind, _, host = spec.partition(":")
+    if kind != "franka" or not host:
+        raise TBError(f"--robot {spec!r}: use sim, or franka:HOST for the FR3")
+    if lab_cfg is None:
+        raise TBError(f"--robot {spec} needs a lab file (--lab FILE) with the pen holder, the "
+                      "tip and the calibrated writing sheet; labs/example-fr3.toml is a template")
+    lab_cfg.check_against(protocol)
+    if lab_cfg.workspace is None:
+        raise TBError(f"{lab}: no [workspace] yet: calibrate the sheet first (tb robot calibrate "
+                      f"--robot {spec} --lab {lab} --out {lab})")
+
+    def make_arm():
+        if not made:
+            from teachingbot_cli.robot.franka import FrankaArm
+
+            made.append(FrankaArm(lab_cfg, protocol, host=host, faults=faults))
+        return made[0]
+
+    return make_arm
 
 
 def make_participant(participant, protocol, *, capture: str | None = None,
-                     robot: str = "sim", operator=None) -> ParticipantParts:
-    """The source, hand, robot and operator of one participant's session."""
+                     robot: str | None = "sim", operator=None,
+                     lab: str | None = None) -> ParticipantParts:
+    """The source, hand, robot and operator of one participant's session. A simulated
+    participant's hand acts only on the simulated arm: on the FR3 its guided writings run
+    without a hand (nobody holds the handle)."""
     kind = capture or protocol.study.capture
     if participant.kind == "simulated":
         if kind != "simulated":
@@ -57,19 +97,21 @@ def make_participant(participant, protocol, *, capture: str | None = None,
         from teachingbot_cli.study.operator import AutoOperator
 
         learner = SimulatedLearner.from_participant(participant, protocol)
-        return ParticipantParts(learner, learner.hand, robot_factory(protocol, robot),
-                                operator or AutoOperator())
-    return human_parts(participant, protocol, kind, robot, operator)
+        factory = robot_factory(protocol, robot, lab)
+        hand = learner.hand if robot_spec(robot, lab) == "sim" else None
+        return ParticipantParts(learner, hand, factory, operator or AutoOperator())
+    return human_parts(participant, protocol, kind, robot, operator, lab)
 
 
-def human_parts(participant, protocol, kind: str, robot: str, operator=None) -> ParticipantParts:
+def human_parts(participant, protocol, kind: str, robot: str | None, operator=None,
+                lab: str | None = None) -> ParticipantParts:
     """A person: images the operator gives, images in a watched folder, or the robot's pen."""
     from teachingbot_cli.characters.reference import reference_for
     from teachingbot_cli.study.operator import ConsoleOperator
     from teachingbot_cli.study.sources import PromptedImages, WatchedFolder
 
     op = operator or ConsoleOperator()
-    factory = robot_factory(protocol, robot)
+    factory = robot_factory(protocol, robot, lab)
 
     def n_strokes(char: str) -> int:
         return reference_for(protocol, char).n_strokes

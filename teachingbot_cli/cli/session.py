@@ -112,7 +112,10 @@ def register(root: typer.Typer) -> None:
         out: Annotated[Path, typer.Option(help="output folder (sessions go to OUT/<protocol>/<id>)")] = Path("runs"),
         jobs: Annotated[int, typer.Option(min=1, help="sessions run in parallel processes")] = 1,
         resume: Annotated[bool, typer.Option(help="continue interrupted sessions")] = False,
-        robot: Annotated[str, typer.Option(help="robot backend: sim")] = "sim",
+        robot: Annotated[str | None, typer.Option(
+            help="robot: sim (default), or franka:HOST for the FR3 (needs --lab)")] = None,
+        lab: Annotated[Path | None, typer.Option(
+            help="lab file of the FR3: pen holder, tip, calibrated sheet (labs/)")] = None,
         capture: Annotated[str | None, typer.Option(
             help="override the protocol's capture: simulated, prompt, folder:DIR, robot-path")] = None,
         json_out: Annotated[bool, typer.Option("--json", help="print the summary as JSON")] = False,
@@ -128,12 +131,14 @@ def register(root: typer.Typer) -> None:
             TimeElapsedColumn,
         )
 
-        from teachingbot_cli.simulation import FACTORY
+        from teachingbot_cli.simulation import FACTORY, robot_factory
+        from teachingbot_cli.study.protocol import load_protocol
         from teachingbot_cli.study.runner import plan_jobs, run_study
 
         paths = _participant_paths(participant, participants)
-        jobs_list = plan_jobs(protocol, paths, out, resume=resume, robot=robot, capture=capture,
-                              factory=FACTORY)
+        robot_factory(load_protocol(protocol), robot, str(lab) if lab else None)  # checks only
+        jobs_list = plan_jobs(protocol, paths, out, resume=resume, robot=robot,
+                              capture=capture, factory=FACTORY, lab=str(lab) if lab else None)
         t0 = time.monotonic()
         with Progress(TextColumn("{task.description:<28}"), BarColumn(), MofNCompleteColumn(),
                       TimeElapsedColumn(), console=err_console, transient=True) as progress:

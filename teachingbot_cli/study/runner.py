@@ -36,6 +36,7 @@ class SessionJob:
     robot: str
     capture: str | None
     factory: str  #: "module:function" building (source, hand, operator) for a participant
+    lab: str | None = None  #: lab file of a real robot (pen holder, calibrated sheet)
 
 
 def one_blas_thread() -> None:
@@ -71,7 +72,8 @@ def run_session(job: SessionJob, progress=None):
     protocol = load_protocol(job.protocol_path)
     participant = load_participant(job.participant_path, warn=False)
     make = resolve_factory(job.factory)
-    parts = make(participant, protocol, capture=job.capture, robot=job.robot)
+    extra = {"lab": job.lab} if job.lab else {}
+    parts = make(participant, protocol, capture=job.capture, robot=job.robot, **extra)
     folder = session_folder(Path(job.out), protocol, participant)
     session = Session(protocol, participant, folder, parts.source, slot=job.slot,
                       hand=parts.hand, robot_factory=parts.robot_factory,
@@ -151,7 +153,8 @@ def run_study(jobs_list: Sequence[SessionJob], jobs: int = 1,
 
 
 def plan_jobs(protocol_path: str | Path, participant_paths: Sequence[str | Path], out: str | Path,
-              *, resume: bool, robot: str, capture: str | None, factory: str) -> list[SessionJob]:
+              *, resume: bool, robot: str, capture: str | None, factory: str,
+              lab: str | None = None) -> list[SessionJob]:
     """Validate the files up front (one-line errors before anything runs) and make the jobs."""
     protocol: Protocol = load_protocol(protocol_path)
     participants = [load_participant(p) for p in participant_paths]
@@ -180,7 +183,7 @@ def plan_jobs(protocol_path: str | Path, participant_paths: Sequence[str | Path]
                           "continue it, or choose another --out")
     slots = slots_for(participants)
     return [SessionJob(str(Path(protocol_path)), str(p.path), str(out), slots[p.id], resume,
-                       robot, capture, factory) for p in participants]
+                       robot, capture, factory, lab) for p in participants]
 
 
 def elapsed(t0: float) -> float:

@@ -357,8 +357,10 @@ class Session:
         reference = build_reference(teaching.targets, teaching.gains, duration_s=ctx.duration_s,
                                     start_m=start, trajectory=self.protocol.trajectory,
                                     impedance=self.protocol.impedance)
-        if hasattr(robot, "reset_to_tip"):
+        if hasattr(robot, "reset_to_tip"):  # a simulated arm is placed there
             robot.reset_to_tip(reference.x[0])
+        elif hasattr(robot, "move_to_tip"):  # a real one moves there (the operator said go)
+            robot.move_to_tip(reference.x[0])
         with rec:
             rec.event("writing_start", t=0.0, phase="teaching", trial=m)
             rec.waypoints(topics.REFERENCE, ctx.reference_m)
@@ -378,6 +380,8 @@ class Session:
             rec.samples(gw.t, fields)
             if gw.events:
                 rec.safety(gw.events)
+            if gw.client_us is not None:  # a real robot: how the loop kept the robot's pace
+                _record_loop_timing(rec, gw)
             measured = None
             if gw.completed:
                 path_written = recorded_pen_path(reference, gw.x)
@@ -396,6 +400,7 @@ class Session:
                       end_t=float(gw.t[-1]) if n else 0.0,
                       extra={"guided": summary, "timing": reference.timing_summary()})
         self._commit(key, path, status, summary)
+        _end_on_arm_fault(robot, key, gw)
         return WritingOutcome(key, status, measured, summary)
 
     def _record_plan(self, rec, teaching: Guidance, m: int) -> None:
@@ -506,6 +511,41 @@ class _CharacterContext:
 def _recordable(wp: Waypoints) -> Waypoints:
     """Missing strokes (NaN) are recorded as empty point lists; their status says why."""
     return Waypoints(tuple(s if np.all(np.isfinite(s)) else np.zeros((0, 2)) for s in wp), wp.unit)
+
+
+def _record_loop_timing(rec, gw) -> None:
+    """The client's time per tick and the robot's clock, as an attachment (``loop_timing.npy``:
+    columns t, robot period, client µs) and summary metadata."""
+    import io
+
+    period = np.diff(gw.t, prepend=gw.t[0] - gw.dt) if gw.n else np.zeros(0)
+    table = np.column_stack([gw.t, period, gw.client_us[:gw.n]]) if gw.n else np.zeros((0, 3))
+    blob = io.BytesIO()
+    np.save(blob, table)
+    rec.attach("loop_timing.npy", blob.getvalue(), "application/x-npy")
+    c = gw.client_us[:gw.n]
+    span = float(gw.t[-1] - gw.t[0]) if gw.n > 1 else 0.0
+    rec.metadata("robot_loop", {
+        "ticks": str(gw.n),
+        "client_us_median": f"{np.median(c):.1f}" if c.size else "",
+        "client_us_p99": f"{np.percentile(c, 99):.1f}" if c.size else "",
+        "client_us_p999": f"{np.percentile(c, 99.9):.1f}" if c.size else "",
+        "skipped_ticks": str(int(np.sum(np.round(period[1:] / gw.dt) - 1))) if gw.n > 1 else "0",
+        "ticks_per_robot_s": f"{(gw.n - 1) / span:.1f}" if span > 0 else "",
+    })
+
+
+def _end_on_arm_fault(robot, key: str, gw) -> None:
+    """A real arm that faulted (reflex, lost connection, stall) cannot go on: the writing is
+    recorded, the session stops with one line saying what libfranka reported and what to do."""
+    if gw.stop is None or gw.stop.rule != "robot_fault" or \
+            not getattr(robot, "fault_ends_session", False):
+        return
+    from teachingbot_cli.errors import RobotFault
+
+    raise RobotFault(f"the FR3 stopped writing {key}: {gw.stop.message} — check the arm, run "
+                     "`tb robot recover`, then continue with `tb session run ... --resume` "
+                     "(everything recorded is kept)")
 
 
 def _mean_force(gw, stroke: np.ndarray) -> float:
