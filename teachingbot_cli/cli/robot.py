@@ -1,16 +1,49 @@
-"""``tb robot``: the simulated FR3 under the impedance controller."""
+"""``tb robot``: the FR3 (simulated, or real through pylibfranka) under the impedance controller:
+demo, check, positioning, recovery, workspace calibration."""
 
 from __future__ import annotations
 
 from pathlib import Path
 from typing import Annotated
 
+import numpy as np
 import typer
 
-from teachingbot_cli.cli.console import console, print_json
+from teachingbot_cli.cli.console import console, err_console, print_json
 
 ProtocolOpt = Annotated[str, typer.Option("--protocol", help="protocol file or name")]
 JsonOpt = Annotated[bool, typer.Option("--json", help="print JSON instead of a summary")]
+RobotOpt = Annotated[str | None, typer.Option(
+    "--robot", help="sim, or franka:HOST for the FR3 (default: the lab file's connection)")]
+LabOpt = Annotated[Path | None, typer.Option("--lab", help="lab file of the FR3 (labs/)")]
+YesOpt = Annotated[bool, typer.Option("--yes", help="do not ask before the arm moves")]
+
+
+def _arm(protocol: str, robot: str | None, lab: Path | None):
+    """Connect to the FR3 named by --robot/--lab (for commands that work before calibration)."""
+    from teachingbot_cli.errors import TBError
+    from teachingbot_cli.robot.franka import FrankaArm
+    from teachingbot_cli.robot.lab import load_lab
+    from teachingbot_cli.simulation import robot_spec
+    from teachingbot_cli.study.protocol import load_protocol
+
+    spec = robot_spec(robot, str(lab) if lab else None)
+    if not spec.startswith("franka:") or not spec.partition(":")[2]:
+        raise TBError(f"--robot {spec!r}: this command drives the FR3: --robot franka:HOST")
+    if lab is None:
+        raise TBError("the FR3 needs its lab file: --lab FILE (labs/example-fr3.toml is a "
+                      "template)")
+    proto = load_protocol(protocol)
+    lab_cfg = load_lab(lab)
+    lab_cfg.check_against(proto)
+    return FrankaArm(lab_cfg, proto, host=spec.partition(":")[2], need_workspace=False)
+
+
+def _confirm(yes: bool):
+    def ask(text: str) -> bool:
+        return yes or typer.confirm(f"{text} — the arm will move. Go?", default=False,
+                                    err=True)
+    return ask
 
 
 def register(root: typer.Typer) -> None:
@@ -51,11 +84,18 @@ def register(root: typer.Typer) -> None:
             highlight=False, soft_wrap=True)
 
     @app.command("check")
-    def check_cmd(protocol: ProtocolOpt = "paper", as_json: JsonOpt = False) -> None:
-        """Measure the protocol's robot settings: tracking and contact at K_min and K_max, and
-        the damped free response over the stiffness range."""
+    def check_cmd(protocol: ProtocolOpt = "paper", robot: RobotOpt = None, lab: LabOpt = None,
+                  as_json: JsonOpt = False) -> None:
+        """Simulation: measure the protocol's robot settings (tracking and contact at K_min and
+        K_max, the damped free response). The FR3 (--robot franka:HOST --lab FILE): connect,
+        read mode and errors, check the model, print the tip pose in the workspace frame."""
         from teachingbot_cli.robot.demo import run_check
+        from teachingbot_cli.simulation import robot_spec
         from teachingbot_cli.study.protocol import load_protocol
+
+        if robot_spec(robot, str(lab) if lab else None) != "sim":
+            _check_arm(protocol, robot, lab, as_json)
+            return
 
         result = run_check(load_protocol(protocol))
         if as_json:
@@ -80,3 +120,108 @@ def register(root: typer.Typer) -> None:
                           f"{row['zeta_nominal']:.2f}", f"{row['zeta_measured']:.2f}",
                           f"{row['overshoot']:.2f}", f"{row['growth']:.3f}")
         console.print(table)
+
+
+    @app.command("home")
+    def home_cmd(robot: RobotOpt = None, lab: LabOpt = None, protocol: ProtocolOpt = "paper",
+                 yes: YesOpt = False) -> None:
+        """Move the FR3 to the lab's rest pose within its joint velocity, acceleration and
+        jerk limits (asks first)."""
+        with _arm(protocol, robot, lab) as arm:
+            out = arm.home(_confirm(yes))
+        console.print(f"at the rest pose after {out['duration_s']:.1f} s", highlight=False)
+
+    @app.command("recover")
+    def recover_cmd(robot: RobotOpt = None, lab: LabOpt = None, protocol: ProtocolOpt = "paper",
+                    yes: YesOpt = False) -> None:
+        """After a reflex: show what the FR3 reports, then run libfranka's automatic error
+        recovery (asks first; the arm may move slightly as its brakes release)."""
+        from teachingbot_cli.errors import TBError
+
+        with _arm(protocol, robot, lab) as arm:
+            s = arm.state()
+            console.print(f"mode {s['mode']}; errors {s['current_errors']}; last motion "
+                          f"{s['last_motion_errors']}", highlight=False)
+            if not yes and not typer.confirm("run automatic error recovery?", default=False,
+                                             err=True):
+                raise TBError("recovery not confirmed; nothing was done")
+            mode = arm.recover()
+        console.print(f"recovered: mode {mode}", highlight=False)
+
+    @app.command("calibrate")
+    def calibrate_cmd(
+        out: Annotated[Path, typer.Option("--out", help="lab file to write (may be --lab)")],
+        robot: RobotOpt = None, lab: LabOpt = None, protocol: ProtocolOpt = "paper",
+        as_json: JsonOpt = False,
+    ) -> None:
+        """Find the writing sheet: in transparent mode guide the pen tip onto each mark of
+        the sheet and confirm; the sheet's frame and residual go to the lab file. In
+        simulation (--robot sim) a scripted hand does the guiding in the writing scene."""
+        from teachingbot_cli.errors import TBError
+        from teachingbot_cli.robot import calibration as cal
+        from teachingbot_cli.robot.lab import load_lab, save_lab
+        from teachingbot_cli.simulation import robot_spec
+        from teachingbot_cli.study.protocol import load_protocol
+
+        if lab is None:
+            raise TBError("calibration needs the lab file with the sheet's marks: --lab FILE")
+        lab_cfg = load_lab(lab)
+        if not out.parent.is_dir():
+            raise TBError(f"--out {out}: folder {out.parent} does not exist")
+        proto = load_protocol(protocol)
+        if robot_spec(robot, str(lab)) == "sim":
+            fit, points = cal.calibrate_simulated(proto, lab_cfg)
+            source = "simulated calibration in the writing scene"
+        else:
+            import queue
+            import threading
+
+            presses: queue.Queue = queue.Queue()
+
+            def read_enter() -> None:
+                import sys
+
+                for _ in sys.stdin:
+                    presses.put(1)
+
+            threading.Thread(target=read_enter, daemon=True).start()
+            with _arm(protocol, robot, lab) as arm:
+                fit, points = cal.calibrate_arm(arm, lab_cfg, proto,
+                                                lambda t: err_console.print(t, highlight=False),
+                                                presses)
+            source = None
+        cal.accept(fit, lab_cfg.calibration)
+        ws = cal.workspace_from(fit, points, source)
+        save_lab(lab_cfg.with_workspace(ws), out)
+        doc = {"out": str(out), "origin_m": list(ws.origin_m), "x_axis": list(ws.x_axis),
+               "y_axis": list(ws.y_axis), "residual_mm": 1000 * fit.residual_m,
+               "tilt_deg": fit.tilt_deg, "points": len(points)}
+        if as_json:
+            print_json(doc)
+            return
+        console.print(f"sheet at {np.round(fit.origin, 4).tolist()} m, x axis "
+                      f"{np.round(fit.rot[:, 0], 4).tolist()}, residual "
+                      f"{1000 * fit.residual_m:.2f} mm, tilt {fit.tilt_deg:.2f}°; written to {out}",
+                      highlight=False)
+
+
+def _check_arm(protocol: str, robot: str | None, lab: Path | None, as_json: bool) -> None:
+    from teachingbot_cli.errors import RobotFault
+    from teachingbot_cli.robot.franka import check_report
+
+    with _arm(protocol, robot, lab) as arm:
+        report = check_report(arm)
+    if as_json:
+        print_json(report)
+    else:
+        tip = report["tip_ws_m"]
+        console.print(
+            f"FR3 at {report['host']}: mode {report['mode']}, errors {report['current_errors']}; "
+            f"mass matrix eigenvalues {report['mass_eigen_min']:.3g}..{report['mass_eigen_max']:.3g}"
+            f" (asymmetry {report['mass_asymmetry']:.1e}); |τ_J − g| "
+            f"{report['gravity_vs_tau_J_nm']:.2f} N·m at rest; tip in the workspace "
+            f"({report['workspace']}) [{tip[0]:+.4f}, {tip[1]:+.4f}, {tip[2]:+.4f}] m",
+            highlight=False, soft_wrap=True)
+    failed = [k for k, v in report["checks"].items() if not v]
+    if failed:
+        raise RobotFault(f"FR3 check failed: {', '.join(failed)}")

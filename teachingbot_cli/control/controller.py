@@ -660,7 +660,8 @@ def _reference_array(reference: Reference) -> np.ndarray:
 @dataclass
 class LoopArrays:
     """The loop's working memory, allocated before tick 0: the log (one row per tick), the
-    safety event table, the controller's memory and ``progress`` = [ticks done, finished].
+    safety event table, the controller's memory and ``progress`` = [ticks done, finished,
+    end requested] (a watcher sets the last to end a transparent recording where it is).
     They may live in shared memory, so that a watchdog outside the loop's process can read what
     was recorded even when that process has to be killed (``robot.franka``)."""
 
@@ -672,7 +673,7 @@ class LoopArrays:
     @staticmethod
     def sizes(n_max: int) -> tuple[int, ...]:
         """Float64 counts of log, events, mem and progress (in this order)."""
-        return n_max * L_COLS, sf.N_RULES * 4, M_SIZE, 2
+        return n_max * L_COLS, sf.N_RULES * 4, M_SIZE, 3
 
     @classmethod
     def within(cls, buf: np.ndarray, n_max: int) -> LoopArrays:
@@ -789,8 +790,8 @@ def _run(robot: Robot, ref: np.ndarray, n_ticks: int, hand: Hand | None, setting
                 break
             k += 1
             progress[0] = k
-            if code == DONE or (code == RUNNING and mem[M_R] >= n_ticks - 1):
-                break  # stopped and held, or the reference ran out (on the robot's clock)
+            if code == DONE or (code == RUNNING and mem[M_R] >= n_ticks - 1) or progress[2]:
+                break  # stopped and held, the reference ran out (robot's clock), or asked to
         try:
             robot.stop()
         except Exception as e:

@@ -493,8 +493,11 @@ class FrankaArm:
         return mode
 
     # ------------------------------------------------------------------ the 1 kHz loop
-    def run_loop(self, ref: np.ndarray, n_ticks: int, settings, transparent: bool):
-        """``control.controller._run`` in the robot process, watched (ExternalLoop)."""
+    def run_loop(self, ref: np.ndarray, n_ticks: int, settings, transparent: bool,
+                 watch=None):
+        """``control.controller._run`` in the robot process, watched (ExternalLoop).
+        ``watch(arrays)``, if given, is called every 20 ms with the live ``LoopArrays``
+        (read only); when it returns true the loop is asked to end."""
         from teachingbot_cli.control import safety as sf
         from teachingbot_cli.control.controller import (
             M_STOP_LIMIT,
@@ -520,8 +523,13 @@ class FrankaArm:
             buf.flush()
             message, client, tau_start = "", None, None
             try:
+                def progress():
+                    if watch is not None and not arrays.progress[2] and watch(arrays):
+                        arrays.progress[2] = 1.0
+                    return arrays.progress[0]
+
                 out = self._call("loop", path, n_max, ref, n_ticks, settings, transparent,
-                                 progress=lambda: arrays.progress[0])
+                                 progress=progress)
                 k, message = int(out["ticks"]), out["message"]
                 client, tau_start = out["client_us"], out["tau_start"]
             except RobotFault as e:  # stalled, died or could not start: what was recorded stays
@@ -543,6 +551,41 @@ class FrankaArm:
         if gw.stop is not None and gw.stop.rule == "robot_fault":
             self.fault = self.fault or gw.stop.message
         return gw
+
+
+def check_report(arm: FrankaArm, gravity_tol_nm: float = 3.0) -> dict[str, Any]:
+    """``tb robot check`` on the arm: mode and errors, the model (mass matrix symmetric
+    positive definite; gravity consistent with the measured τ_J while the arm rests), the tip
+    pose in the workspace frame, and how far the arm's own ``O_T_EE`` is from the kinematics
+    the controller uses."""
+    s = arm.state()
+    m = s["mass"]
+    asym = float(np.max(np.abs(m - m.T)))
+    eig = np.linalg.eigvalsh(0.5 * (m + m.T))
+    at_rest = float(np.max(np.abs(s["dq"]))) < 0.01
+    g_err = float(np.max(np.abs(s["tau_J"] - s["gravity"])))
+    o_t_ee = s["O_T_EE"]
+    flange = np.asarray(s["tip_base"]) - s["tip_rot_base"] @ arm.tip_offset
+    checks = {
+        "mode_ok": s["mode"] in ("Idle", "Move"),
+        "no_errors": not s["has_errors"],
+        "mass_spd": bool(asym < 1e-6 and eig.min() > 0.0),
+        "gravity_consistent": bool(at_rest and g_err < gravity_tol_nm),
+    }
+    return {
+        "host": arm.host, "mode": s["mode"], "current_errors": s["current_errors"],
+        "last_motion_errors": s["last_motion_errors"], "q_rad": s["q"].tolist(),
+        "mass_asymmetry": asym, "mass_eigen_min": float(eig.min()),
+        "mass_eigen_max": float(eig.max()), "at_rest": at_rest,
+        "gravity_vs_tau_J_nm": g_err, "gravity_norm_nm": float(np.linalg.norm(s["gravity"])),
+        "gravity_from_O_ddP_O": s["O_ddP_O"].tolist(),
+        "tip_ws_m": np.asarray(s["tip_ws"]).tolist(), "tip_base_m": s["tip_base"].tolist(),
+        "O_T_EE_vs_kinematics_m": {
+            "tip": float(np.linalg.norm(o_t_ee[:3, 3] - s["tip_base"])),
+            "flange": float(np.linalg.norm(o_t_ee[:3, 3] - flange))},
+        "workspace": "calibrated" if arm.lab.workspace is not None else "nominal (protocol)",
+        "checks": checks, "ok": all(checks.values()),
+    }
 
 
 if __name__ == "__main__":
