@@ -164,7 +164,6 @@ def plan_move(q0, q1, limits, speed_fraction: float, accel_fraction: float,
     fractions of the FR3's limits on every joint, and whose velocity stays within the fraction
     of the position-based envelope all along. Raises ValueError if ``q1`` is not inside the
     joint limits by ``margin_rad``."""
-    from teachingbot_cli.control.safety import velocity_envelope
 
     q0, q1 = np.asarray(q0, dtype=float), np.asarray(q1, dtype=float)
     lo, hi = limits.q_min + margin_rad, limits.q_max - margin_rad
@@ -182,21 +181,15 @@ def plan_move(q0, q1, limits, speed_fraction: float, accel_fraction: float,
     T = float(np.max(np.maximum.reduce([1.875 * d / v, np.sqrt(5.7735 * d / a),
                                         np.cbrt(60.0 * d / j)])))
     move = JointMove(q0, q1, T)
-    for _ in range(50):  # stretch until the velocity keeps inside the envelope everywhere
-        worst = 0.0
-        for t in np.linspace(0.0, move.duration_s, 200):
-            q, dq = move.at(float(t))
-            for i in range(N_JOINTS):
-                dist = limits.q_max[i] - q[i] if dq[i] > 0 else q[i] - limits.q_min[i]
-                env = speed_fraction * velocity_envelope(dist, limits.dq_max[i],
-                                                         limits.dq_offset[i], limits.dq_decel[i])
-                if abs(dq[i]) > 0 and env <= 0:
-                    worst = np.inf
-                elif abs(dq[i]) > 0:
-                    worst = max(worst, abs(dq[i]) / env)
-        if worst <= 1.0:
-            return move
-        if not np.isfinite(worst):
-            raise ValueError("the move passes a joint limit")
-        move = JointMove(q0, q1, move.duration_s * min(max(worst, 1.05), 4.0))
-    raise ValueError("no move within the FR3's velocity envelope was found")
+    u = np.linspace(0.0, 1.0, 400)[:, None]
+    path = q0 + (q1 - q0) * (u ** 3 * (10 - 15 * u + 6 * u * u))
+    shape = 30 * u * u * (1 - u) ** 2 * (q1 - q0)  # q̇ · T along the path
+    dist = np.where(shape > 0, limits.q_max - path, path - limits.q_min)
+    env = speed_fraction * np.minimum(limits.dq_max, np.maximum(
+        0.0, -limits.dq_offset + np.sqrt(2.0 * limits.dq_decel * np.maximum(dist, 0.0))))
+    moving = np.abs(shape) > 0
+    if np.any(moving & (env <= 0.0)):
+        raise ValueError("the move passes a joint limit")
+    # the velocity scales with 1/T: the shortest T that keeps |q̇| within the envelope
+    need = float(np.max(np.where(moving, np.abs(shape) / np.where(env > 0, env, 1.0), 0.0)))
+    return JointMove(q0, q1, max(move.duration_s, need))

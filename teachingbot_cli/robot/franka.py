@@ -231,11 +231,14 @@ class _RobotProcess:
     def move(self, q_goal, speed: float, accel: float, jerk: float, margin: float,
              settle_s: float) -> dict[str, Any]:
         lf, hb = self.lf, self.heartbeat
+        # planned before the motion starts: the first command is due within 1 ms of the state
+        plan = fr3.plan_move(np.array(self.robot.read_once().q), q_goal, self.adapter.limits,
+                             speed, accel, jerk, margin)
         ctl = self.robot.start_joint_position_control(lf.ControllerMode.JointImpedance)
         try:
             st, _ = ctl.readOnce()
-            q0 = np.array(st.q)
-            move = fr3.plan_move(q0, q_goal, self.adapter.limits, speed, accel, jerk, margin)
+            q0 = np.array(st.q)  # the move starts exactly where the arm is
+            move = fr3.JointMove(q0, np.asarray(q_goal, dtype=float), plan.duration_s)
             cmd = lf.JointPositions(q0.tolist())
             t = 0.0
             while True:
@@ -459,7 +462,8 @@ class FrankaArm:
                               progress=lambda: hb[0])
         except RobotFault as e:
             self.fault = str(e)
-            raise
+            raise RobotFault(f"the FR3 stopped a positioning move: {e} — check the arm, run "
+                             "`tb robot recover`, then start again (sessions: --resume)") from None
 
     def tip_ik(self, p_ws: np.ndarray, seed: np.ndarray | None = None) -> np.ndarray:
         """Joint angles with the pen tip at ``p_ws`` (workspace frame), pointing down."""
@@ -548,8 +552,9 @@ class FrankaArm:
                          client_us=client, tau_start=tau_start)
         finally:  # (a mapped file can be unlinked; the mapping goes with the arrays)
             Path(path).unlink(missing_ok=True)
-        if gw.stop is not None and gw.stop.rule == "robot_fault":
-            self.fault = self.fault or gw.stop.message
+        if any(e.rule == "robot_fault" for e in gw.events):  # libfranka raised: control died
+            self.fault = self.fault or (gw.stop.message if gw.stop.rule == "robot_fault"
+                                        else f"libfranka raised during the {gw.stop.rule} stop")
         return gw
 
 

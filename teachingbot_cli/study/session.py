@@ -538,12 +538,13 @@ def _record_loop_timing(rec, gw) -> None:
 def _end_on_arm_fault(robot, key: str, gw) -> None:
     """A real arm that faulted (reflex, lost connection, stall) cannot go on: the writing is
     recorded, the session stops with one line saying what libfranka reported and what to do."""
-    if gw.stop is None or gw.stop.rule != "robot_fault" or \
-            not getattr(robot, "fault_ends_session", False):
+    if not getattr(robot, "fault_ends_session", False) or \
+            not any(e.rule == "robot_fault" for e in gw.events):
         return
     from teachingbot_cli.errors import RobotFault
 
-    raise RobotFault(f"the FR3 stopped writing {key}: {gw.stop.message} — check the arm, run "
+    reason = gw.stop.message or gw.stop.describe()
+    raise RobotFault(f"the FR3 stopped writing {key}: {reason} — check the arm, run "
                      "`tb robot recover`, then continue with `tb session run ... --resume` "
                      "(everything recorded is kept)")
 
