@@ -16,9 +16,7 @@ Reported as skipped (with the reason) where franka-sim or pylibfranka cannot be 
 from __future__ import annotations
 
 import os
-import tempfile
 import time
-from pathlib import Path
 
 import numpy as np
 

@@ -778,6 +778,10 @@ def _run(robot: Robot, ref: np.ndarray, n_ticks: int, hand: Hand | None, setting
                     robot.write(tau)
                     if truth is not None:
                         truth[k] = truth_src
+                    progress[0] = k + 1  # what a watcher sees (robot.franka)
+                    if progress[2]:
+                        k += 1
+                        break  # a watcher asked to end (a transparent recording)
                     robot.read()
             except Exception as e:  # robot fault: record it, the robot can take no more commands
                 fault, fault_rule = f"{type(e).__name__}: {e}", sf.ROBOT_FAULT
@@ -789,9 +793,8 @@ def _run(robot: Robot, ref: np.ndarray, n_ticks: int, hand: Hand | None, setting
                 progress[0] = k
                 break
             k += 1
-            progress[0] = k
-            if code == DONE or (code == RUNNING and mem[M_R] >= n_ticks - 1) or progress[2]:
-                break  # stopped and held, the reference ran out (robot's clock), or asked to
+            if code == DONE or (code == RUNNING and mem[M_R] >= n_ticks - 1):
+                break  # stopped and held, or the reference ran out (on the robot's clock)
         try:
             robot.stop()
         except Exception as e:

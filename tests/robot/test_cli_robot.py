@@ -64,3 +64,32 @@ def test_a_faulting_robot_is_a_one_line_error(tb, tmp_path, monkeypatch):
     res = tb("robot", "demo", "--char", "一", "--out", str(tmp_path / "d.png"))
     assert_one_line_error(res, "robot faulted", "cartesian_reflex")
     assert res.exit_code == RobotFault.exit_code
+
+
+def test_calibrate_in_simulation_recovers_the_scene_frame(tb, tmp_path):
+    from teachingbot_cli.robot.lab import load_lab
+    from tests.conftest import ROOT
+
+    out = tmp_path / "lab.toml"
+    res = tb("robot", "calibrate", "--robot", "sim", "--lab", str(ROOT / "labs" / "example-fr3.toml"),
+             "--out", str(out), "--protocol", "quick", "--json")
+    assert res.exit_code == 0, res.stderr
+    ws = load_lab(out).workspace
+    assert ws is not None and len(ws.points_m) == 4
+    import numpy as np
+
+    np.testing.assert_allclose(ws.origin_m, [0.60, 0.0, 0.10], atol=2e-3)  # [scene] placement
+    np.testing.assert_allclose(ws.x_axis, [0.0, 1.0, 0.0], atol=5e-3)  # yaw 90°
+    assert ws.residual_m < 2e-3 and ws.tilt_deg < 0.5
+
+
+def test_franka_without_lab_is_a_one_line_error(tb, tmp_path):
+    from tests.conftest import assert_one_line_error
+
+    assert_one_line_error(tb("robot", "home", "--robot", "franka:127.0.0.1"), "--lab")
+    res = tb("session", "run", "--protocol", "quick", "--participant", "participants/P0-1.toml",
+             "--robot", "franka:127.0.0.1", "--out", str(tmp_path))
+    assert_one_line_error(res, "lab file")
+    res = tb("session", "run", "--protocol", "quick", "--participant", "participants/P0-1.toml",
+             "--robot", "kuka:1", "--out", str(tmp_path))
+    assert_one_line_error(res, "franka:HOST")
