@@ -369,7 +369,9 @@ class Session:
             gw = run_guided_writing(robot, reference, self.hand, settings=self._settings,
                                     char=ctx.char, key=key)
             n = gw.n
-            stroke = reference.stroke[:n]
+            # the reference tick of each executed tick (the robot's clock may skip ticks)
+            ticks = np.minimum(np.rint(gw.t / reference.dt).astype(int), reference.n - 1)
+            stroke = reference.stroke[ticks]
             fields = {"x": gw.x, "v": gw.v, "x_d": gw.x_d, "v_d": gw.v_d, "k_d": gw.stiffness,
                       "b_d": gw.damping, "f_h": gw.force_est, "tau": gw.tau,
                       "stroke": stroke, "pen_contact": gw.pen_down}
@@ -384,7 +386,10 @@ class Session:
                 _record_loop_timing(rec, gw)
             measured = None
             if gw.completed:
-                path_written = recorded_pen_path(reference, gw.x)
+                x_ref = gw.x if n == reference.n else np.column_stack(
+                    [np.interp(np.arange(reference.n) * reference.dt, gw.t, gw.x[:, a])
+                     for a in range(3)])
+                path_written = recorded_pen_path(reference, x_ref)
                 wp = sample_written_waypoints(path_written, ctx.reference.counts)
                 measured = Measured(wp, ("found",) * len(wp), (1.0,) * len(wp), "robot",
                                     float(sum(w.t_end - w.t_start for w in reference.windows())))
