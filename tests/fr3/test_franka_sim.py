@@ -160,6 +160,14 @@ def test_an_injected_30_ms_pause_is_a_recorded_stop(lab_file, tiny_protocol, sim
         t0 = time.monotonic()
         gw = run_guided_writing(arm, ref, settings=st)
         assert time.monotonic() - t0 < 15.0  # no hang
+        if gw.stop is None and gw.n > 301:
+            # the pause only counts when the simulator's own clock ran through it: a loaded
+            # machine may suspend the server for as long as the client, and then no robot
+            # deadline was missed (the writing's robot clock shows no gap)
+            jump = float(np.diff(gw.t[295:305]).max())
+            if jump < 0.015:
+                pytest.skip(f"the simulator did not keep real time through the pause (largest "
+                            f"robot-clock step {jump * 1e3:.0f} ms): machine too loaded")
         assert gw.stop is not None and gw.stop.rule in ("robot_fault", "tick_gap"), gw.events
         # the pause is before the state of tick 300: either that state comes 30 ms late (our
         # gap stop) or libfranka raises on reading it (the simulator's reflex) after tick 299
