@@ -69,3 +69,12 @@ def assert_one_line_error(res: CliResult, *needles: str) -> None:
     assert "Traceback" not in res.stderr + res.stdout
     for n in needles:
         assert n in lines[0], lines[0]
+
+
+def assert_usage_error(res: CliResult, *needles: str) -> None:
+    """A usage mistake: click's own error (exit 2, usage line, what is wrong), no traceback."""
+    assert res.exit_code == 2, (res.stdout, res.stderr)
+    text = res.stderr + res.stdout
+    assert "Usage:" in text and "internal error" not in text and "Traceback" not in text, text
+    for n in needles:
+        assert n in text, text

@@ -32,12 +32,58 @@ COMMAND_MODULES = (
 )
 
 
+def _usage_error_types() -> tuple[type[BaseException], ...]:
+    """The exceptions click (typer's own copy, or the click package under older typer) raises
+    for usage mistakes: its main loop prints them with the usage line and exits 2."""
+    found: list[type[BaseException]] = []
+    base = getattr(typer, "TyperException", None)  # typer ≥ 0.26 vendors click under it
+    if isinstance(base, type):
+        found.append(base)
+    try:
+        from click.exceptions import ClickException
+    except ImportError:
+        pass
+    else:
+        found.append(ClickException)
+    return tuple(found)
+
+
+_USAGE_ERRORS = _usage_error_types()
+
+
+def _tidy_help(command) -> None:  # noqa: ANN001 - a click command or group
+    """Help pages show a value only after options that take one: a flag (``--json``,
+    ``--resume/--no-resume``, ``--help``) gets an empty metavar, which is what the help
+    renderer prints in the value column."""
+    for param in getattr(command, "params", ()):
+        if getattr(param, "is_flag", False) and param.metavar is None:
+            param.metavar = ""
+    make_help = command.get_help_option
+
+    def get_help_option(ctx, _make=make_help):  # noqa: ANN001, ANN202
+        option = _make(ctx)
+        if option is not None and option.metavar is None:
+            option.metavar = ""
+        return option
+
+    command.get_help_option = get_help_option
+    for sub in getattr(command, "commands", {}).values():
+        _tidy_help(sub)
+
+
 class _Group(TyperGroup):
-    """Root group that turns user errors into one-line messages and exit codes."""
+    """Root group that turns user errors into one-line messages and exit codes; usage mistakes
+    are left to click (exit 2, naming the command or option)."""
+
+    def __init__(self, *args, **kwargs) -> None:
+        super().__init__(*args, **kwargs)
+        _tidy_help(self)
 
     def invoke(self, ctx):  # noqa: ANN001 - click's signature
         try:
             return super().invoke(ctx)
+        except _USAGE_ERRORS:
+            raise
         except TBError as e:
             err_console.print(f"[bold red]error:[/] {e}", highlight=False, soft_wrap=True)
             raise typer.Exit(e.exit_code) from None

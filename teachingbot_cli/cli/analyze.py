@@ -4,7 +4,7 @@ files only (``teachingbot_cli.analysis``)."""
 from __future__ import annotations
 
 from pathlib import Path
-from typing import Annotated
+from typing import Annotated, Literal
 
 import typer
 
@@ -121,7 +121,8 @@ def register(root: typer.Typer) -> None:
         participant_figure: Annotated[str | None, typer.Option(
             "--participant-figure", help="participant of the adaptation figure (e.g. P2-3)")] = None,
         char: Annotated[str | None, typer.Option(help="character of the adaptation figure")] = None,
-        unit: Annotated[str, typer.Option(help="distance unit of D: mm (workspace) or px "
+        unit: Annotated[Literal["mm", "px"], typer.Option(
+            help="distance unit of D: mm (workspace) or px "
                                                "(the 128 px images, via the page mapping)")] = "mm",
         jobs: Annotated[int | None, typer.Option(min=1, help="processes reading sessions "
                                                              "(default: up to 2)")] = None,
@@ -130,10 +131,7 @@ def register(root: typer.Typer) -> None:
         """M1/M2 improvement, force, Table III, paired tests, stroke-count and level breakdowns."""
         from teachingbot_cli.analysis.outputs import write_outputs
         from teachingbot_cli.analysis.results import analyse
-        from teachingbot_cli.errors import TBError
 
-        if unit not in ("mm", "px"):
-            raise TBError(f"--unit {unit}: use mm or px")
         results = analyse(runs, unit=unit, holm=holm, allow_mixed=allow_mixed_protocols,
                           jobs=jobs)
         if out is not None:
@@ -155,23 +153,22 @@ def register(root: typer.Typer) -> None:
     @root.command("export")
     def export_cmd(
         runs: Annotated[list[Path], typer.Argument(help="folders holding session folders")],
-        format: Annotated[str, typer.Option("--format", help="csv or parquet")] = "csv",
+        format: Annotated[Literal["csv", "parquet"], typer.Option(
+            "--format", help="file format of the tables")] = "csv",
         out: Annotated[Path, typer.Option(help="folder for the tables")] = Path("export"),
         tables: Annotated[str, typer.Option(help="comma-separated subset of writings, "
                                                  "waypoints, samples, metrics")] =
             "writings,waypoints,samples,metrics",
         allow_mixed_protocols: Annotated[bool, typer.Option(
             "--allow-mixed-protocols", help="pool sessions run under different protocols")] = False,
-        unit: Annotated[str, typer.Option(help="distance unit of the metrics table: mm or px")] = "mm",
+        unit: Annotated[Literal["mm", "px"], typer.Option(
+            help="distance unit of the metrics table")] = "mm",
         json_out: Annotated[bool, typer.Option("--json", help="print what was written as JSON")] = False,
     ) -> None:
         """Tidy tables of a study (one row per writing, waypoint, 1 kHz tick, metric) with a
         README.md and columns.json describing every column."""
         from teachingbot_cli.analysis.export import export
-        from teachingbot_cli.errors import TBError
 
-        if unit not in ("mm", "px"):
-            raise TBError(f"--unit {unit}: use mm or px")
         wanted = [t.strip() for t in tables.split(",") if t.strip()]
         written = export(runs, out, format=format, tables=wanted,
                          allow_mixed=allow_mixed_protocols, unit=unit)

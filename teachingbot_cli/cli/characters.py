@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 from pathlib import Path
-from typing import Annotated
+from typing import Annotated, Literal
 
 import typer
 
@@ -129,7 +129,7 @@ def register(root: typer.Typer) -> None:
     def extract_cmd(
         image: Annotated[Path, typer.Argument(help="learner image: photo, scan or render")],
         char: Annotated[str, typer.Option("--char", "-c", help="the character written")],
-        frame: Annotated[str, typer.Option(
+        frame: Annotated[Literal["box", "ink"], typer.Option(
             help="box: the image is the character box (resize only); ink: a photo, fit the "
             "ink's bounding box to the reference's")] = "box",
         protocol: ProtocolOpt = "paper",
@@ -145,10 +145,7 @@ def register(root: typer.Typer) -> None:
         """
         from teachingbot_cli.characters.reference import reference_for
         from teachingbot_cli.characters.segment import extract_writing, read_image
-        from teachingbot_cli.errors import DataError
 
-        if frame not in ("box", "ink"):
-            raise DataError(f"--frame {frame!r}: use 'box' or 'ink'")
         proto = _protocol(protocol)
         ref = reference_for(proto, _char(char))
         writing = extract_writing(read_image(image), ref, frame,  # type: ignore[arg-type]

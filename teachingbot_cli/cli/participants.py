@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 from pathlib import Path
-from typing import Annotated
+from typing import Annotated, Literal
 
 import typer
 
@@ -19,7 +19,8 @@ def register(root: typer.Typer) -> None:
     def new_cmd(
         pid: Annotated[str, typer.Option("--id", help="pseudonymous code, e.g. P3-1")],
         level: Annotated[int, typer.Option(help="prior experience: 0 none, 1 basic, 2 proficient")],
-        kind: Annotated[str, typer.Option(help="simulated or human")] = "simulated",
+        kind: Annotated[Literal["simulated", "human"],
+                        typer.Option(help="a simulated learner or a person")] = "simulated",
         seed: Annotated[int | None, typer.Option(help="simulated: random seed "
                                                   "(default: derived from the id)")] = None,
         notes: Annotated[str, typer.Option(help="free text; no names, contacts or dates")] = "",
@@ -28,12 +29,9 @@ def register(root: typer.Typer) -> None:
         """Write <out>/<id>.toml; refuses to overwrite a file or reuse an id or a seed."""
         import warnings
 
-        from teachingbot_cli.errors import ConfigError
         from teachingbot_cli.paths import PARTICIPANTS_DIR
         from teachingbot_cli.study.participants import PersonalDataWarning, new_participant
 
-        if kind not in ("simulated", "human"):
-            raise ConfigError(f"--kind {kind!r}: use simulated or human")
         with warnings.catch_warnings(record=True) as caught:
             warnings.simplefilter("always", PersonalDataWarning)
             path = new_participant(out or PARTICIPANTS_DIR, pid, level, kind, seed, notes)

@@ -10,7 +10,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from tests.conftest import assert_one_line_error
+from tests.conftest import assert_one_line_error, assert_usage_error
 
 
 def manifest(session: Path) -> dict:
@@ -174,15 +174,15 @@ def test_bad_input_is_a_one_line_error(tb, tiny_study, study_copy, tmp_path):
     empty.mkdir()
     assert_one_line_error(tb("analyze", str(empty)), "no session folders")
     assert_one_line_error(tb("analyze", str(tmp_path / "nope")), "no such folder")
-    assert_one_line_error(tb("analyze", str(tiny_study), "--unit", "inch"), "--unit")
+    assert_usage_error(tb("analyze", str(tiny_study), "--unit", "inch"), "--unit")
     assert_one_line_error(tb("analyze", str(tiny_study), "--participant-figure", "P9-9"),
                           "P9-9", "P0-1")
     fc_char = next(c for c, m in manifest(tiny_study / "tiny" / "P0-1")["plan"]["methods"].items()
                    if m == "FC")
     assert_one_line_error(tb("analyze", str(tiny_study), "--participant-figure", "P0-1",
                              "--char", fc_char), fc_char)
-    assert_one_line_error(tb("export", str(tiny_study), "--format", "xls",
-                             "--out", str(tmp_path / "e")), "csv or parquet")
+    assert_usage_error(tb("export", str(tiny_study), "--format", "xls",
+                          "--out", str(tmp_path / "e")), "--format", "csv")
     assert_one_line_error(tb("export", str(tiny_study), "--tables", "writings,bogus",
                              "--out", str(tmp_path / "e")), "bogus")
     (study_copy / "tiny" / "P2-3" / "manifest.json").write_text("{not json", encoding="utf-8")

@@ -8,7 +8,7 @@ import cv2
 import numpy as np
 import pytest
 
-from tests.conftest import assert_one_line_error
+from tests.conftest import assert_one_line_error, assert_usage_error
 
 
 def _png(path, image):
@@ -164,5 +164,5 @@ def test_unknown_characters_and_protocols_are_one_line_errors(tb, tmp_path, args
 def test_extract_unknown_character_and_bad_frame(tb, tmp_path, refs):
     path = _png(tmp_path / "mu.png", refs["木"].image)
     assert_one_line_error(tb("characters", "extract", path, "--char", "犬"), "犬")
-    assert_one_line_error(tb("characters", "extract", path, "--char", "木", "--frame", "page"),
-                          "frame")
+    assert_usage_error(tb("characters", "extract", path, "--char", "木", "--frame", "page"),
+                       "--frame")

@@ -15,7 +15,7 @@ from teachingbot_cli.study.participants import (
     load_participants,
     personal_data_findings,
 )
-from tests.conftest import assert_one_line_error
+from tests.conftest import assert_one_line_error, assert_usage_error
 
 GOOD = 'id = "P9-1"\nlevel = 1\nkind = "simulated"\nseed = 7\nnotes = "pilot run"\n'
 
@@ -143,8 +143,8 @@ def test_cli_new_human_and_bad_inputs(tb, tmp_path):
                              "--out", str(tmp_path)), "looks like a name")
     assert_one_line_error(tb("participants", "new", "--id", "P3-3", "--level", "5",
                              "--out", str(tmp_path)), "level = 5")
-    assert_one_line_error(tb("participants", "new", "--id", "P3-4", "--level", "1",
-                             "--kind", "robot", "--out", str(tmp_path)), "--kind")
+    assert_usage_error(tb("participants", "new", "--id", "P3-4", "--level", "1",
+                          "--kind", "robot", "--out", str(tmp_path)), "--kind")
     warned = tb("participants", "new", "--id", "P3-5", "--level", "1", "--notes",
                 "mail x@y.org", "--out", str(tmp_path))
     assert warned.exit_code == 0 and "warning:" in warned.stderr
