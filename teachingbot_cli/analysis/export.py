@@ -20,7 +20,7 @@ import numpy as np
 from teachingbot_cli import __version__
 from teachingbot_cli.analysis import columns as cols
 from teachingbot_cli.analysis.records import WritingRecord, find_sessions, load_session
-from teachingbot_cli.errors import DataError, TBError
+from teachingbot_cli.errors import DataError, TBError, naming_path
 
 FORMATS = ("csv", "parquet")
 TABLES = ("writings", "waypoints", "samples", "metrics")
@@ -64,6 +64,10 @@ class _Sink:
             self.flush()
 
     def flush(self) -> None:
+        with naming_path(self.path):
+            self._flush()
+
+    def _flush(self) -> None:
         import pandas as pd
 
         if not self._buffer:
@@ -90,7 +94,11 @@ class _Sink:
         return pa.schema([(c.name, types[c.type]) for c in self.table])
 
     def close(self) -> None:
-        self.flush()
+        with naming_path(self.path):
+            self._close()
+
+    def _close(self) -> None:
+        self._flush()
         if self.rows == 0:  # an empty table still has its header / schema
             import pandas as pd
 
@@ -275,8 +283,9 @@ def _describe(out: Path, results, written: dict[str, dict[str, Any]], fmt: str) 
                    for t, info in written.items()},
         "flags": [f.to_json() for f in results.flags],
     }
-    (out / "columns.json").write_text(json.dumps(meta, ensure_ascii=False, indent=1) + "\n",
-                                      encoding="utf-8")
+    with naming_path(out / "columns.json"):
+        (out / "columns.json").write_text(json.dumps(meta, ensure_ascii=False, indent=1) + "\n",
+                                          encoding="utf-8")
     lines = [
         f"# TeachingBot study export: {proto['name']}",
         "",
@@ -296,4 +305,5 @@ def _describe(out: Path, results, written: dict[str, dict[str, Any]], fmt: str) 
         "",
         cols.markdown(list(written)),
     ]
-    (out / "README.md").write_text("\n".join(lines), encoding="utf-8")
+    with naming_path(out / "README.md"):
+        (out / "README.md").write_text("\n".join(lines), encoding="utf-8")

@@ -393,8 +393,11 @@ def save_figures(results, out: Path, participant: str | None = None,
             made.append((f"writings_{session.participant}.png",
                          writings_figure(session, int(strokes.iloc[0]), results.cells, counted)))
     names = []
+    from teachingbot_cli.errors import naming_path
+
     for name, fig in made:
-        fig.savefig(out / name)
+        with naming_path(out / name):
+            fig.savefig(out / name)
         plt.close(fig)
         names.append(name)
     results.figures = names

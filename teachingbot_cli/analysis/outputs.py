@@ -5,6 +5,8 @@ from __future__ import annotations
 import json
 from pathlib import Path
 
+from teachingbot_cli.errors import naming_path
+
 FIGURES_DIR = "figures"
 
 
@@ -49,13 +51,16 @@ def write_outputs(results, out: str | Path, *, participant: str | None = None,
                                            "message"]),
     }
     for name, df in tables.items():
-        df.to_csv(out / name, index=False)
+        with naming_path(out / name):
+            df.to_csv(out / name, index=False)
         files.append(name)
     results.files = files + ["results.json", "report.html"]
-    (out / "results.json").write_text(json.dumps(results.to_json(), ensure_ascii=False,
-                                                 indent=1, allow_nan=False) + "\n",
-                                      encoding="utf-8")
+    with naming_path(out / "results.json"):
+        (out / "results.json").write_text(json.dumps(results.to_json(), ensure_ascii=False,
+                                                     indent=1, allow_nan=False) + "\n",
+                                          encoding="utf-8")
     from teachingbot_cli.analysis.report import render
 
-    (out / "report.html").write_text(render(results, out / FIGURES_DIR), encoding="utf-8")
+    with naming_path(out / "report.html"):
+        (out / "report.html").write_text(render(results, out / FIGURES_DIR), encoding="utf-8")
     return results.files

@@ -8,15 +8,17 @@ see the traceback of an unexpected failure.
 
 from __future__ import annotations
 
+import errno
 import importlib
 import os
 import sys
 
 import typer
+from rich.markup import escape
 from typer.core import TyperGroup
 
 from teachingbot_cli.cli.console import err_console
-from teachingbot_cli.errors import TBError
+from teachingbot_cli.errors import StorageError, TBError, describe_os_error
 
 # One module per command group; each defines ``register(app)``.
 COMMAND_MODULES = (
@@ -85,18 +87,25 @@ class _Group(TyperGroup):
         except _USAGE_ERRORS:
             raise
         except TBError as e:
-            err_console.print(f"[bold red]error:[/] {e}", highlight=False, soft_wrap=True)
+            err_console.print(f"[bold red]error:[/] {escape(str(e))}", highlight=False,
+                              soft_wrap=True)
             raise typer.Exit(e.exit_code) from None
         except KeyboardInterrupt:
             err_console.print("interrupted", highlight=False)
             raise typer.Exit(130) from None
         except (typer.Exit, typer.Abort):
             raise
+        except OSError as e:  # the file system refused: say where and what to do
+            if e.errno == errno.EPIPE:  # the reader of our output went away (`| head`)
+                raise typer.Exit(141) from None
+            err_console.print(f"[bold red]error:[/] {escape(describe_os_error(e))}",
+                              highlight=False, soft_wrap=True)
+            raise typer.Exit(StorageError.exit_code) from None
         except Exception as e:  # a bug, not the user's fault: still one line unless debugging
             if os.environ.get("TB_DEBUG"):
                 raise
             err_console.print(
-                f"[bold red]internal error:[/] {type(e).__name__}: {e} "
+                f"[bold red]internal error:[/] {type(e).__name__}: {escape(str(e))} "
                 "(set TB_DEBUG=1 for the traceback)",
                 highlight=False,
                 soft_wrap=True,

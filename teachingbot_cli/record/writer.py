@@ -36,6 +36,7 @@ import numpy as np
 
 from teachingbot_cli import __version__
 from teachingbot_cli.characters.types import Waypoints
+from teachingbot_cli.errors import naming_path
 from teachingbot_cli.record import samples as sample_codec
 from teachingbot_cli.record import schemas, topics
 from teachingbot_cli.record.mcap_batch import add_fixed_messages
@@ -171,10 +172,13 @@ class WritingRecorder:
         return self
 
     def __exit__(self, exc_type, exc, tb) -> None:
+        if isinstance(exc, OSError) and exc.filename is None:
+            exc.filename = str(self.partial_path)  # a failed write or fsync names no file
         if self.closed:
             return
         if exc_type is None:
-            self.close("completed")
+            with naming_path(self.partial_path):
+                self.close("completed")
         else:
             self.abandon(f"{exc_type.__name__}: {exc}")
 

@@ -31,7 +31,8 @@ from typing import Any
 import numpy as np
 
 from teachingbot_cli.characters.types import Waypoints
-from teachingbot_cli.errors import DataError, TBError
+from teachingbot_cli.config import atomic_write_text
+from teachingbot_cli.errors import DataError, StorageError, TBError, describe_os_error
 from teachingbot_cli.record import topics
 from teachingbot_cli.seeding import stream
 from teachingbot_cli.study.capture import CapturedWriting, WritingRequest, WritingSource
@@ -117,6 +118,7 @@ class Session:
         self.seed = participant.seed if participant.seed is not None else protocol.study.seed
         self.manifest = None
         self._n_recorded_before = 0
+        self._writing_path: Path | None = None  #: the file being recorded (error messages)
         self.stops: list[str] = []
 
     # ------------------------------------------------------------------------------ setup
@@ -176,9 +178,8 @@ class Session:
             plan_extra={"assignment": assignment.to_json(), "seed": self.seed,
                         "page": self._page_json()},
         )
-        (self.folder / "protocol.json").write_text(
-            json.dumps(self.protocol.model_dump(mode="json"), ensure_ascii=False, indent=1) + "\n",
-            encoding="utf-8")
+        atomic_write_text(self.folder / "protocol.json", json.dumps(
+            self.protocol.model_dump(mode="json"), ensure_ascii=False, indent=1) + "\n")
         manifest.save(self.folder)
         return manifest
 
@@ -201,6 +202,19 @@ class Session:
 
     # ------------------------------------------------------------------------------ run
     def run(self) -> SessionResult:
+        """Run (or resume) the session. A file-system failure (read-only, permission, disk
+        full, file too large) stops it with a :class:`StorageError` naming the file; what was
+        recorded before stays listed in the manifest, and ``--resume`` continues from there."""
+        try:
+            return self._run()
+        except OSError as e:
+            n = len(self.manifest.writings) if self.manifest is not None else 0
+            kept = (f"the {n} writing(s) recorded before are kept: fix it and run again with "
+                    "--resume") if n else "nothing of this session was recorded yet"
+            raise StorageError(describe_os_error(e, self._writing_path or self.folder,
+                                                 then=kept)) from None
+
+    def _run(self) -> SessionResult:
         from teachingbot_cli.characters.reference import page_for
 
         t0 = time.monotonic()
@@ -445,11 +459,13 @@ class Session:
                    "page": self._page_json()},
         )
         start_ns = SIM_EPOCH_NS + index * SIM_SLOT_NS if self.simulated_clock else None
+        self._writing_path = path
         return WritingRecorder(path, meta, start_ns=start_ns), path
 
     def _skipped(self, rec, path, key, action: Action) -> WritingOutcome:
-        rec.event("skip", t=0.0, actor="operator", reason=action.reason)
-        rec.close("skipped", stop_reason=action.reason, end_t=0.0)
+        with rec:
+            rec.event("skip", t=0.0, actor="operator", reason=action.reason)
+            rec.close("skipped", stop_reason=action.reason, end_t=0.0)
         self.manifest.add_operator_event("skip", key=key, reason=action.reason)
         self._commit(key, path, "skipped", {"reason": action.reason, "usable": False})
         return WritingOutcome(key, "skipped")

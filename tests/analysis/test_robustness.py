@@ -233,3 +233,30 @@ def test_questionnaire_answers_are_summarised_per_method(study_copy):
     assert got == {("TeachingBot", "comfort"): (5.0, 1), ("TeachingBot", "confidence"): (3.0, 2),
                    ("FC", "confidence"): (2.0, 1)}
     assert [r["method"] for r in rows][0] == "TeachingBot"  # the protocol's method order
+
+
+def test_file_system_errors_of_the_outputs_name_the_path(tb, tiny_study, tmp_path, monkeypatch):
+    import errno
+    import os
+
+    import pandas as pd
+
+    out = tmp_path / "analysis"
+    real_mkdir = os.mkdir
+
+    def mkdir(path, *args, **kwargs):
+        if str(path).startswith(str(out)):
+            raise PermissionError(errno.EACCES, os.strerror(errno.EACCES), str(path))
+        return real_mkdir(path, *args, **kwargs)
+
+    with monkeypatch.context() as m:
+        m.setattr(os, "mkdir", mkdir)
+        assert_one_line_error(tb("analyze", str(tiny_study), "--out", str(out),
+                                 "--no-figures"), str(out), "permission denied")
+
+    def full(self, *args, **kwargs):  # a full disk: the write fails and names no file
+        raise OSError(errno.ENOSPC, os.strerror(errno.ENOSPC))
+
+    monkeypatch.setattr(pd.DataFrame, "to_csv", full)
+    res = tb("export", str(tiny_study), "--tables", "writings", "--out", str(tmp_path / "e"))
+    assert_one_line_error(res, str(tmp_path / "e" / "writings.csv"), "no space left")
