@@ -9,12 +9,14 @@ protocol states only what differs from the paper's.
 
 from __future__ import annotations
 
+import json
 import os
 import tempfile
 import tomllib
 from collections.abc import Mapping
 from pathlib import Path
-from typing import Any, TypeVar
+from types import UnionType
+from typing import Annotated, Any, Literal, TypeVar, Union, get_args, get_origin
 
 from pydantic import BaseModel, ConfigDict, ValidationError
 
@@ -24,16 +26,70 @@ M = TypeVar("M", bound=BaseModel)
 
 
 class Section(BaseModel):
-    """Base of every file section: unknown keys are errors (a typo must not pass silently)."""
+    """Base of every file section: unknown keys are errors (a typo must not pass silently).
+    Files are validated strictly (:func:`validate`): ``true`` is never taken for a number."""
 
     model_config = ConfigDict(extra="forbid", frozen=True)
+
+
+BOOLEAN_FOR_NUMBER = "true/false where a number (or text) is expected"
+
+
+def _takes_bool(annotation: Any) -> bool:
+    """Whether a field of this type may hold ``true``/``false``."""
+    if annotation is bool or annotation is Any:
+        return True
+    origin = get_origin(annotation)
+    args = get_args(annotation)
+    if origin is Literal:
+        return any(isinstance(a, bool) for a in args)
+    if origin is Annotated:
+        return _takes_bool(args[0])
+    if origin in (Union, UnionType):
+        return any(_takes_bool(a) for a in args)
+    return False
+
+
+def _section_of(annotation: Any) -> type[BaseModel] | None:
+    if isinstance(annotation, type) and issubclass(annotation, BaseModel):
+        return annotation
+    if get_origin(annotation) is Annotated:
+        return _section_of(get_args(annotation)[0])
+    return None
+
+
+def _boolean_for_number(model: type[BaseModel], data: Any, loc: tuple = ()) -> tuple | None:
+    """Where ``data`` gives true/false to a field that takes none, if anywhere. Strict
+    validation refuses a boolean for a number itself; this finds what it lets through: a
+    boolean for a field of integer choices (``level = true`` is ``level = 1`` to pydantic)."""
+    if not isinstance(data, Mapping):
+        return None
+    for name, value in data.items():
+        field = model.model_fields.get(name)
+        if field is None:
+            continue
+        sub = _section_of(field.annotation)
+        if sub is not None:
+            found = _boolean_for_number(sub, value, (*loc, name))
+        elif get_origin(field.annotation) is list and get_args(field.annotation) \
+                and _section_of(get_args(field.annotation)[0]) is not None \
+                and isinstance(value, list):
+            item = _section_of(get_args(field.annotation)[0])
+            found = next((f for i, v in enumerate(value)
+                          if (f := _boolean_for_number(item, v, (*loc, name, i)))), None)
+        else:
+            found = (*loc, name) if isinstance(value, bool) and \
+                not _takes_bool(field.annotation) else None
+        if found:
+            return found
+    return None
 
 
 def read_toml(path: str | os.PathLike[str], _seen: tuple[Path, ...] = ()) -> dict[str, Any]:
     """Read a TOML file, resolving ``extends`` chains; errors are one-line ConfigErrors."""
     p = Path(path)
     try:
-        text = p.read_text(encoding="utf-8")
+        text = p.read_text(encoding="utf-8-sig")  # a UTF-8 BOM (some editors write one) is fine
     except FileNotFoundError:
         raise ConfigError(f"{p}: file not found") from None
     except IsADirectoryError:
@@ -70,9 +126,21 @@ def merge(base: Mapping[str, Any], over: Mapping[str, Any]) -> dict[str, Any]:
 
 
 def validate(model: type[M], data: Mapping[str, Any], source: str | os.PathLike[str]) -> M:
-    """Validate ``data`` against ``model``; the first problem becomes a one-line ConfigError."""
+    """Validate ``data`` (as read from a file) against ``model``, strictly: a value must already
+    have its field's type — ``true`` is no number, ``"3"`` no integer, ``2.0`` no count — where
+    a lax reading would quietly convert it. Arrays fill tuples (a file has no tuples). The first
+    problem becomes a one-line ConfigError."""
     try:
-        return model.model_validate(data)
+        blob = json.dumps(data, ensure_ascii=False, allow_nan=True)
+    except (TypeError, ValueError) as e:  # e.g. a TOML date where none belongs
+        raise ConfigError(f"{source}: holds a value that is not a number, text, true/false, "
+                          f"array or table ({e})") from None
+    where = _boolean_for_number(model, data)
+    if where:
+        raise ConfigError(f"{source}: {'.'.join(map(str, where))} = "
+                          f"{_short(_lookup(data, where))}: {BOOLEAN_FOR_NUMBER}")
+    try:
+        return model.model_validate_json(blob, strict=True)
     except ValidationError as e:
         raise ConfigError(f"{source}: {describe_validation_error(e, data)}") from None
 
@@ -94,6 +162,10 @@ def describe_validation_error(err: ValidationError, data: Mapping[str, Any]) -> 
         text = f"{loc}: unknown key (check the spelling)"
     else:
         value = first.get("input", _lookup(data, first["loc"]))
+        if isinstance(value, bool) and first["type"] in _NUMBER_ERRORS:
+            msg = BOOLEAN_FOR_NUMBER
+        elif msg.startswith("Value error, "):
+            msg = msg[len("Value error, "):]
         text = f"{loc} = {_short(value)}: {msg[0].lower() + msg[1:] if msg else 'invalid'}"
     if len(errors) > 1:
         text += f" (and {len(errors) - 1} more problem{'s' if len(errors) > 2 else ''})"
@@ -109,7 +181,12 @@ def _lookup(data: Any, loc: tuple[Any, ...]) -> Any:
     return data
 
 
+_NUMBER_ERRORS = ("int_type", "float_type", "int_from_float", "literal_error", "string_type")
+
+
 def _short(value: Any, limit: int = 60) -> str:
+    if isinstance(value, bool):
+        return "true" if value else "false"  # as the file spells it
     text = repr(value)
     return text if len(text) <= limit else text[: limit - 3] + "..."
 

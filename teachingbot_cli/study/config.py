@@ -10,11 +10,15 @@ from teachingbot_cli.config import Section
 
 CaptureKind = Literal["simulated", "prompt", "folder", "robot-path"]
 
+MIN_PRETEST_WRITINGS = 2
+"""Usable pre-test writings a character needs: the style model (GMM/GMR, and K_r from its mean)
+is fitted to at least two; a character with fewer is excluded by the session."""
+
 
 class StudyConfig(Section):
     """The shape of a session (paper §IV-B "Experimental Protocol")."""
 
-    repetitions: int = Field(ge=1, description="L: unguided writings in pre-test and evaluation")
+    repetitions: int = Field(description="L: unguided writings in pre-test and evaluation")
     iterations: int = Field(ge=1, description="M: teaching iterations per character")
     methods: list[str] = Field(min_length=1, description="methods compared (see study.methods)")
     group_by: Literal["stroke_count"] = Field(
@@ -34,11 +38,26 @@ class StudyConfig(Section):
         "robot records in transparent mode"
     )
 
+    @field_validator("repetitions")
+    @classmethod
+    def _enough_pretest(cls, v: int) -> int:
+        if v < MIN_PRETEST_WRITINGS:
+            raise ValueError(f"the style model needs {MIN_PRETEST_WRITINGS} pre-test writings "
+                             "per character (with fewer every character would be excluded): "
+                             f"use at least {MIN_PRETEST_WRITINGS}")
+        return v
+
     @field_validator("methods")
     @classmethod
-    def _distinct(cls, v: list[str]) -> list[str]:
+    def _distinct_and_known(cls, v: list[str]) -> list[str]:
         if len(set(v)) != len(v):
             raise ValueError("a method is listed twice")
+        from teachingbot_cli.study.methods import method_names
+
+        known = method_names()
+        unknown = [m for m in v if m not in known]
+        if unknown:
+            raise ValueError(f"unknown method {unknown[0]!r}; known: {', '.join(known)}")
         return v
 
 

@@ -11,6 +11,7 @@ from __future__ import annotations
 import hashlib
 import json
 import os
+from collections.abc import Callable
 from pathlib import Path
 
 from pydantic import Field
@@ -27,6 +28,7 @@ from teachingbot_cli.control.config import (
     SceneConfig,
     TrajectoryConfig,
 )
+from teachingbot_cli.errors import ConfigError
 from teachingbot_cli.paths import PROTOCOLS_DIR
 from teachingbot_cli.study.config import CaptureConfig, QuestionnaireConfig, StudyConfig
 from teachingbot_cli.style.config import GPConfig, StyleConfig, ViapointsConfig
@@ -61,9 +63,36 @@ class Protocol(Section):
         return hashlib.sha256(blob.encode()).hexdigest()[:12]
 
 
+#: How often each robot backend runs the control loop, seconds, and where that comes from:
+#: ``[control] period_s`` must be this. The simulation steps at ``[scene] timestep_s``; a
+#: backend for the real arm adds its fixed rate here (the FR3's loop runs at 1 kHz).
+ROBOT_TICK_S: dict[str, Callable[[Protocol], tuple[float, str]]] = {
+    "mujoco": lambda p: (p.scene.timestep_s, "scene.timestep_s"),
+}
+
+
+def check_consistency(protocol: Protocol, source: str | os.PathLike[str]) -> None:
+    """What the sections require of each other, checked at load (not minutes into a session):
+    the control loop runs at the robot's rate, and the reference is sampled at that rate."""
+    backend = protocol.robot.backend
+    if backend in ROBOT_TICK_S:
+        tick, why = ROBOT_TICK_S[backend](protocol)
+        if abs(protocol.control.period_s - tick) > 1e-12:
+            raise ConfigError(f"{source}: control.period_s = {protocol.control.period_s:g}: the "
+                              f"{backend} robot ticks every {tick:g} s ({why}); make them equal")
+    period = protocol.control.period_s
+    if abs(protocol.trajectory.sample_period_s - period) > 1e-12:
+        raise ConfigError(f"{source}: trajectory.sample_period_s = "
+                          f"{protocol.trajectory.sample_period_s:g}: the reference is followed "
+                          f"one sample per control tick (control.period_s = {period:g}); make "
+                          "them equal")
+
+
 def load_protocol(path: str | os.PathLike[str]) -> Protocol:
     """Load a protocol file; a bare name (``paper``) means ``protocols/<name>.toml``."""
     p = Path(path)
     if not p.suffix and not p.exists() and (PROTOCOLS_DIR / f"{p}.toml").exists():
         p = PROTOCOLS_DIR / f"{p}.toml"
-    return config.load(Protocol, p)
+    protocol = config.load(Protocol, p)
+    check_consistency(protocol, p)
+    return protocol

@@ -36,6 +36,7 @@ from teachingbot_cli.errors import DataError, StorageError, TBError, describe_os
 from teachingbot_cli.record import topics
 from teachingbot_cli.seeding import stream
 from teachingbot_cli.study.capture import CapturedWriting, WritingRequest, WritingSource
+from teachingbot_cli.study.config import MIN_PRETEST_WRITINGS
 from teachingbot_cli.study.methods import Guidance, Method, Practice, get_method
 from teachingbot_cli.study.operator import Action, AutoOperator, Operator, SessionAborted
 from teachingbot_cli.study.participants import Participant
@@ -262,9 +263,9 @@ class Session:
         pretest = [self._unguided(ctx, "pretest", trial, sees_reference=False)
                    for trial in range(1, L + 1)]
         usable = [o.measured for o in pretest if o.measured is not None and o.measured.usable]
-        if len(usable) < 2:
+        if len(usable) < MIN_PRETEST_WRITINGS:
             self._exclude(ctx, f"only {len(usable)} usable pre-test writing(s); the style model "
-                          "needs 2")
+                          f"needs {MIN_PRETEST_WRITINGS}")
             return
         ctx.duration_s = float(np.mean([m.duration_s for m in usable]))
         method: Method = method_cls(self.protocol, reference_m, [m.waypoints for m in usable])

@@ -48,3 +48,52 @@ def test_bad_protocol_is_a_one_line_error(tmp_path, body, needles):
     assert str(f) in msg or "missing.toml" in msg
     for n in needles:
         assert n in msg, msg
+
+
+def _quick_with(tmp_path, body: str, name: str = "bad.toml"):
+    from teachingbot_cli.paths import PROTOCOLS_DIR
+
+    f = tmp_path / name
+    f.write_text(f'extends = "{(PROTOCOLS_DIR / "quick.toml").as_posix()}"\n{body}',
+                 encoding="utf-8")
+    return f
+
+
+@pytest.mark.parametrize("body, needles", [
+    # L: the style model needs two usable pre-test writings; with one every character is excluded
+    ("[study]\nrepetitions = 1\n", ["study.repetitions = 1", "2"]),
+    # booleans are never read as numbers
+    ("[study]\nrepetitions = true\n", ["study.repetitions = true", "number"]),
+    ("[study]\niterations = false\n", ["study.iterations = false"]),
+    ("[page]\nchar_box_m = true\n", ["page.char_box_m = true"]),
+    ("[page]\nworkspace_m = [true, 0.35]\n", ["page.workspace_m.0 = true"]),
+    ("[capture]\nmax_retries = true\n", ["capture.max_retries = true"]),
+    # the control period must be what the robot ticks at (the simulation steps every 1 ms)
+    ("[control]\nperiod_s = 0.002\n", ["control.period_s = 0.002", "0.001", "scene.timestep_s"]),
+    ("[trajectory]\nsample_period_s = 0.002\n",
+     ["trajectory.sample_period_s = 0.002", "control.period_s"]),
+    # every method is known
+    ('[study]\nmethods = ["TeachingBot", "FC", "XYZ"]\n', ["study.methods", "XYZ", "known"]),
+])
+def test_what_would_fail_later_fails_at_load(tmp_path, body, needles):
+    f = _quick_with(tmp_path, body)
+    with pytest.raises(ConfigError) as e:
+        load_protocol(f)
+    msg = str(e.value)
+    assert "\n" not in msg and str(f) in msg, msg
+    for n in needles:
+        assert n in msg, msg
+
+
+def test_a_utf8_bom_is_accepted(tmp_path, quick_protocol):
+    f = _quick_with(tmp_path, "")
+    f.write_bytes(b"\xef\xbb\xbf" + f.read_bytes())
+    assert load_protocol(f).digest() == quick_protocol.digest()
+
+
+def test_plan_refuses_an_unknown_method(tb, tmp_path):
+    from tests.conftest import assert_one_line_error
+
+    f = _quick_with(tmp_path, '[study]\nmethods = ["TeachingBot", "FC", "XYZ"]\n')
+    res = tb("session", "plan", "--protocol", str(f), "--participants", "participants")
+    assert_one_line_error(res, "XYZ", str(f))

@@ -56,6 +56,8 @@ def test_a_human_participant_has_no_seed(tmp_path):
     (GOOD + "colour = 3\n", ["colour", "unknown key"]),
     (GOOD.replace("level = 1", "level = 3"), ["level = 3", "0, 1 or 2"]),
     (GOOD.replace("level = 1", 'level = "one"'), ["level"]),
+    (GOOD.replace("level = 1", "level = true"), ["level = true", "number"]),
+    (GOOD.replace("seed = 7", "seed = false"), ["seed = false"]),
     (GOOD.replace('kind = "simulated"', 'kind = "robot"'), ["kind"]),
     (GOOD.replace("seed = 7\n", ""), ["needs seed"]),
     ('id = "H01"\nlevel = 2\nkind = "human"\nseed = 3\n', ["only for simulated"]),
