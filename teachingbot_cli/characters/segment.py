@@ -44,6 +44,8 @@ The graph search and the registration are standard; the judging rules are this p
 from __future__ import annotations
 
 import os
+import struct
+import warnings
 from dataclasses import dataclass, field
 from typing import Literal
 
@@ -58,6 +60,12 @@ from teachingbot_cli.errors import DataError
 Frame = Literal["box", "ink"]
 Status = Literal["found", "doubtful", "missing"]
 IMAGE_SUFFIXES = (".png", ".jpg", ".jpeg", ".bmp", ".tif", ".tiff", ".webp", ".pgm", ".ppm")
+MAX_IMAGE_PIXELS = 200_000_000
+"""Largest picture decoded (pixels, from the file's header): a 200 MP phone photo or an A4
+page scanned at 1200 dpi (140 MP) fit; decoding it takes about 1 GB. A file declaring more is
+refused before it is decoded (a small PNG can declare 30000 × 30000 and take 18 GB)."""
+MAX_IMAGE_BYTES = 256 * 2**20
+"""Largest image file read (bytes)."""
 MIN_SIDE = 8
 BOX_ASPECT_TOLERANCE = 0.1
 MIN_LINE_WIDTH_PX = 2.0  # thinner pen lines are thickened before down-sampling
@@ -72,10 +80,31 @@ SPUR_REACH = 2.5  # thinning spurs reach about two half-widths out of a stroke
 
 # ----------------------------------------------------------------------------- reading
 
-def read_image(path: str | os.PathLike[str]) -> np.ndarray:
+def image_header(path: str | os.PathLike[str]) -> tuple[str, int, int] | None:
+    """(format, width, height) from an image file's header alone (Pillow reads no pixels when
+    it opens a file), or None when no image format is recognised."""
+    from PIL import Image, UnidentifiedImageError
+
+    saved = Image.MAX_IMAGE_PIXELS
+    Image.MAX_IMAGE_PIXELS = None  # the bound is applied by the caller, from this same header
+    try:
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")
+            with Image.open(path) as im:
+                return str(im.format), int(im.size[0]), int(im.size[1])
+    except (UnidentifiedImageError, SyntaxError, ValueError, struct.error, EOFError):
+        return None
+    finally:
+        Image.MAX_IMAGE_PIXELS = saved
+
+
+def read_image(path: str | os.PathLike[str], *, max_pixels: int = MAX_IMAGE_PIXELS,
+               max_bytes: int = MAX_IMAGE_BYTES) -> np.ndarray:
     """Read an image file as it is stored (bit depth, channels, alpha kept).
 
-    Missing, empty, unreadable, corrupt and non-image files raise a one-line DataError.
+    The file's size and the picture's size (from its header) are checked before anything is
+    decoded. Missing, empty, too large, unreadable, corrupt and non-image files raise a
+    one-line DataError.
     """
     import cv2
 
@@ -85,11 +114,30 @@ def read_image(path: str | os.PathLike[str]) -> np.ndarray:
     if os.path.isdir(p):
         raise DataError(f"{p}: is a directory, expected an image file")
     try:
+        size = os.path.getsize(p)
+        if size > max_bytes:
+            raise DataError(f"{p}: the file has {size / 1e6:.0f} MB, more than the "
+                            f"{max_bytes / 1e6:.0f} MB an image may have: save it compressed "
+                            "(PNG or JPEG) or scaled down")
+        header = image_header(p) if size else None
+    except OSError as e:
+        raise DataError(f"{p}: cannot be read ({e.strerror})") from None
+    if size == 0:
+        raise DataError(f"{p}: the file is empty, expected an image (PNG, JPEG, TIFF, …)")
+    if header is None:
+        kind = "a corrupt or truncated image" if p.lower().endswith(IMAGE_SUFFIXES) \
+            else "not an image file"
+        raise DataError(f"{p}: {kind}: cannot be decoded (expected PNG, JPEG, TIFF, BMP, …)")
+    fmt, width, height = header
+    if width * height > max_pixels:
+        raise DataError(f"{p}: the {fmt} declares {width} × {height} pixels "
+                        f"({width * height / 1e6:.0f} megapixels), more than the "
+                        f"{max_pixels / 1e6:.0f} megapixels an image may have: scale it down "
+                        "(the character box needs only a few hundred pixels a side)")
+    try:
         raw = np.fromfile(p, dtype=np.uint8)
     except OSError as e:
         raise DataError(f"{p}: cannot be read ({e.strerror})") from None
-    if raw.size == 0:
-        raise DataError(f"{p}: the file is empty, expected an image (PNG, JPEG, TIFF, …)")
     log = cv2.utils.logging
     level = log.getLogLevel()
     log.setLogLevel(log.LOG_LEVEL_SILENT)
