@@ -24,9 +24,13 @@ def register(root: typer.Typer) -> None:
         seed: Annotated[int | None, typer.Option(help="simulated: random seed "
                                                   "(default: derived from the id)")] = None,
         notes: Annotated[str, typer.Option(help="free text; no names, contacts or dates")] = "",
+        slot: Annotated[int | None, typer.Option(
+            min=0, help="counterbalancing slot (default: the lowest free one of the folder; "
+            "`tb session plan` says which keeps block orders balanced)")] = None,
         out: Annotated[Path | None, typer.Option(help="folder (default: participants/)")] = None,
     ) -> None:
-        """Write <out>/<id>.toml; refuses to overwrite a file or reuse an id or a seed."""
+        """Enrol a participant: write <out>/<id>.toml with its counterbalancing slot; refuses to
+        overwrite a file or reuse an id, a seed or a slot."""
         import warnings
 
         from teachingbot_cli.paths import PARTICIPANTS_DIR
@@ -34,10 +38,14 @@ def register(root: typer.Typer) -> None:
 
         with warnings.catch_warnings(record=True) as caught:
             warnings.simplefilter("always", PersonalDataWarning)
-            path = new_participant(out or PARTICIPANTS_DIR, pid, level, kind, seed, notes)
+            path = new_participant(out or PARTICIPANTS_DIR, pid, level, kind, seed, notes,
+                                   slot)
         for w in caught:
             err_console.print(f"[yellow]warning:[/] {w.message}", highlight=False)
-        console.print(f"wrote {path}")
+        from teachingbot_cli.study.participants import load_participant
+
+        console.print(f"wrote {path} (slot {load_participant(path, warn=False).slot})",
+                      highlight=False)
 
     @app.command("list")
     def list_cmd(
@@ -58,14 +66,16 @@ def register(root: typer.Typer) -> None:
         for w in caught:
             err_console.print(f"[yellow]warning:[/] {w.message}", highlight=False)
         if as_json:
-            print_json([{"id": p.id, "level": p.level, "kind": p.kind, "seed": p.seed,
+            print_json([{"id": p.id, "level": p.level, "kind": p.kind, "slot": p.slot,
+                         "seed": p.seed,
                          "notes": p.notes, "learner": p.learner, "file": str(p.path)}
                         for p in people])
             return
         table = Table(title=f"{len(people)} participants in {folder or PARTICIPANTS_DIR}")
-        for col in ("id", "level", "kind", "seed", "overrides", "notes"):
+        for col in ("id", "level", "kind", "slot", "seed", "overrides", "notes"):
             table.add_column(col)
         for p in people:
-            table.add_row(p.id, str(p.level), p.kind, "" if p.seed is None else str(p.seed),
+            table.add_row(p.id, str(p.level), p.kind, "-" if p.slot is None else str(p.slot),
+                          "" if p.seed is None else str(p.seed),
                           ", ".join(sorted(p.learner)) or "-", p.notes)
         console.print(table)

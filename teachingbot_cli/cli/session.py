@@ -67,42 +67,76 @@ def register(root: typer.Typer) -> None:
         participants: Annotated[Path | None, typer.Option(help="folder of participant files")] = None,
         json_out: Annotated[bool, typer.Option("--json", help="print JSON")] = False,
     ) -> None:
-        """Print each participant's groups, method order and character order; runs nothing."""
+        """Print each participant's groups, method order and character order, and the balance
+        of block orders so far; runs nothing."""
         from rich.table import Table
 
         from teachingbot_cli.characters.reference import reference_for
-        from teachingbot_cli.study.assignment import assign, cycle_length
-        from teachingbot_cli.study.participants import load_participant
+        from teachingbot_cli.study.assignment import assign, balance, cycle_length
+        from teachingbot_cli.study.participants import check_slots, load_participant
         from teachingbot_cli.study.protocol import load_protocol
-        from teachingbot_cli.study.runner import slots_for
 
         proto = load_protocol(protocol)
         people = [load_participant(p) for p in _participant_paths(participant, participants)]
+        missing = next((p for p in people if p.slot is None), None)
+        if missing is not None:
+            check_slots([missing])  # raises: no slot, and which one is free
         s = proto.study
         counts = {c: reference_for(proto, c).n_strokes for c in proto.characters.set}
-        slots = slots_for(people)
-        plans = [assign(p.id, slots[p.id], proto.characters.set, counts, s.methods, s.seed,
+        plans = [assign(p.id, p.slot, proto.characters.set, counts, s.methods, s.seed,
                         s.counterbalance, s.block_order) for p in people]
+        bal = balance({p.id: p.slot for p in people}, s.methods, s.counterbalance)
         if json_out:
             print_json({"protocol": proto.protocol.name, "digest": proto.digest(),
-                        "plans": [a.to_json() for a in plans]})
-            return
-        table = Table(title=f"{proto.protocol.name}: {len(people)} participants, "
-                      f"{s.counterbalance} block orders (cycle of {cycle_length(len(s.methods), s.counterbalance)})")
-        table.add_column("participant")
-        table.add_column("slot", justify="right")
-        for m in s.methods:
-            table.add_column(m)
-        table.add_column("order")
-        for a in plans:
-            order = " → ".join(a.method_order)
-            table.add_row(a.participant, str(a.slot), *(" ".join(a.groups[m]) for m in s.methods),
-                          order)
-        console.print(table)
-        n = len(people)
-        if n % cycle_length(len(s.methods), s.counterbalance):
-            err_console.print(f"note: {n} participants do not fill whole counterbalancing "
-                              "cycles; block orders are balanced only approximately")
+                        "plans": [a.to_json() for a in plans],
+                        "balance": None if bal is None else bal.to_json()})
+        else:
+            cycle = cycle_length(len(s.methods), s.counterbalance)
+            table = Table(title=f"{proto.protocol.name}: {len(people)} participants, "
+                          f"{s.counterbalance} block orders (cycle of {cycle})")
+            table.add_column("participant", no_wrap=True)
+            table.add_column("slot", justify="right")
+            for m in s.methods:
+                table.add_column(m, no_wrap=True, min_width=len(m))
+            table.add_column("order", overflow="fold")
+            for a in plans:
+                table.add_row(a.participant, str(a.slot),
+                              *(" ".join(a.groups[m]) for m in s.methods),
+                              " → ".join(a.method_order))
+            console.print(table)
+            if bal is not None:
+                bt = Table(title="participants per block order (slot s takes row s mod "
+                           f"{len(bal.orders)})")
+                bt.add_column("row", justify="right")
+                bt.add_column("block order", overflow="fold")
+                bt.add_column("n", justify="right")
+                bt.add_column("participants (slot)", overflow="fold")
+                for r, (order, ids, slots) in enumerate(bal.orders):
+                    bt.add_row(str(r), " → ".join(order), str(len(ids)),
+                               ", ".join(f"{i} ({sl})" for i, sl in zip(ids, slots,
+                                                                         strict=True)))
+                console.print(bt)
+                console.print(f"next enrolment: slot {bal.next_slot} (row "
+                              f"{bal.next_slot % len(bal.orders)})", highlight=False)
+        if bal is not None:
+            for slot, ids in bal.duplicates:
+                err_console.print(f"[yellow]warning:[/] slot {slot} is held by "
+                                  f"{' and '.join(ids)}: each participant needs their own",
+                                  highlight=False)
+            if not bal.balanced:
+                c = bal.counts
+                most, least = c.index(max(c)), c.index(min(c))
+                err_console.print(
+                    f"[yellow]warning:[/] block orders are unbalanced: row {most} "
+                    f"({' → '.join(bal.orders[most][0])}) has {c[most]} participants, row "
+                    f"{least} has {c[least]}; enrol the next participant with slot "
+                    f"{bal.next_slot} (`tb participants new --slot {bal.next_slot}`)",
+                    highlight=False, soft_wrap=True)
+            elif len(people) % len(bal.orders):
+                err_console.print(f"note: {len(people)} participants do not fill whole "
+                                  f"cycles of {len(bal.orders)} block orders; the next "
+                                  f"enrolment (slot {bal.next_slot}) continues the cycle",
+                                  highlight=False)
 
     @app.command("run")
     def run_cmd(

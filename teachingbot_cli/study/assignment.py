@@ -134,3 +134,72 @@ def cycle_length(n_methods: int, counterbalance: str) -> int:
     if counterbalance == "latin":
         return n_methods
     return 1
+
+
+def design_orders(methods: Sequence[str], counterbalance: str) -> list[tuple[str, ...]] | None:
+    """The block orders of the counterbalancing design, in slot order (slot s gets row
+    s mod len); None for ``random`` (orders are drawn per participant)."""
+    n = len(methods)
+    if counterbalance == "williams":
+        rows = williams_sequences(n)
+    elif counterbalance == "latin":
+        rows = latin_sequences(n)
+    else:
+        return None
+    return [tuple(methods[i] for i in r) for r in rows]
+
+
+@dataclass(frozen=True)
+class Balance:
+    """How many participants have each block order of the design, and which slot a new
+    enrolment should take to keep them balanced."""
+
+    orders: tuple[tuple[tuple[str, ...], tuple[str, ...], tuple[int, ...]], ...]
+    """Per design order: (order, participant ids, their slots)."""
+    next_slot: int
+    duplicates: tuple[tuple[int, tuple[str, ...]], ...] = ()
+
+    @property
+    def counts(self) -> list[int]:
+        return [len(ids) for _, ids, _ in self.orders]
+
+    @property
+    def balanced(self) -> bool:
+        """No order has two more participants than another, and no slot is held twice."""
+        c = self.counts
+        return (not c or max(c) - min(c) <= 1) and not self.duplicates
+
+    def to_json(self) -> dict:
+        return {"cycle": len(self.orders), "balanced": self.balanced,
+                "next_slot": self.next_slot,
+                "orders": [{"order": list(o), "participants": len(ids), "ids": list(ids),
+                            "slots": list(slots)} for o, ids, slots in self.orders],
+                "duplicate_slots": [{"slot": s, "ids": list(ids)} for s, ids in self.duplicates]}
+
+
+def balance(slots: Mapping[str, int], methods: Sequence[str], counterbalance: str
+            ) -> Balance | None:
+    """The balance of block orders over participants (id → slot); None for ``random``.
+
+    ``next_slot`` is the lowest free slot among those whose order has the fewest participants:
+    the lowest free slot overall when the slots were given in order (as ``tb participants new``
+    does), and the one that evens the orders out when they were not."""
+    orders = design_orders(methods, counterbalance)
+    if orders is None:
+        return None
+    n = len(orders)
+    members: list[list[tuple[str, int]]] = [[] for _ in range(n)]
+    by_slot: dict[int, list[str]] = defaultdict(list)
+    for pid, slot in sorted(slots.items(), key=lambda kv: (kv[1], kv[0])):
+        members[slot % n].append((pid, slot))
+        by_slot[slot].append(pid)
+    counts = [len(m) for m in members]
+    fewest = min(counts)
+    taken = set(by_slot)
+    next_slot = next(s for s in range(len(taken) + n + 1)
+                     if s not in taken and counts[s % n] == fewest)
+    return Balance(
+        tuple((orders[r], tuple(p for p, _ in members[r]), tuple(s for _, s in members[r]))
+              for r in range(n)),
+        next_slot,
+        tuple((s, tuple(ids)) for s, ids in sorted(by_slot.items()) if len(ids) > 1))

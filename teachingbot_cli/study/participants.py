@@ -5,11 +5,18 @@ One TOML file per participant (``participants/P0-1.toml``)::
     id = "P0-1"            # pseudonymous code: at least one digit, at most 3 letters in a row
     level = 0              # prior experience: 0 none, 1 basic, 2 proficient (paper, Table II)
     kind = "simulated"     # or "human"
+    slot = 0               # counterbalancing slot, fixed at enrolment (tb participants new)
     seed = 1001            # simulated participants only: their random streams
     notes = "..."          # free text — never names, contacts or birth dates
 
     [learner]              # simulated only, optional: overrides of the population defaults
     motor.speed_m_s = 0.04
+
+The ``slot`` is the participant's place in the study's counterbalancing order (their block
+order of methods is row ``slot`` of the protocol's design, modulo its length). It is given
+once, when the participant is enrolled — ``tb participants new`` takes the lowest slot no other
+file of the folder holds — and never changes, so a person's plan does not depend on who else
+is run in the same command, in which order people are run, or who is enrolled later.
 
 The same format describes a person (``kind = "human"``, no seed, no ``[learner]``). The study
 reads ``[learner]`` as an opaque table and passes it to whoever builds the simulated
@@ -60,6 +67,8 @@ class Participant(Section):
     id: str
     level: Literal[0, 1, 2] = Field(description="prior experience: 0 none, 1 basic, 2 proficient")
     kind: Literal["simulated", "human"]
+    slot: int | None = Field(default=None, ge=0, lt=1_000_000,
+                             description="counterbalancing slot, fixed at enrolment")
     seed: int | None = Field(default=None, ge=0, lt=2**63)
     notes: str = ""
     learner: dict[str, Any] = Field(default_factory=dict)
@@ -178,7 +187,8 @@ def _toml_str(s: str) -> str:
     return json.dumps(s, ensure_ascii=False)
 
 
-def participant_toml(pid: str, level: int, kind: str, seed: int | None, notes: str) -> str:
+def participant_toml(pid: str, level: int, kind: str, seed: int | None, notes: str,
+                     slot: int | None = None) -> str:
     """The text of a new participant file (validated before it is returned)."""
     lines = [
         "# Participant file (see teachingbot_cli/study/participants.py). Pseudonymous: no names,",
@@ -187,6 +197,9 @@ def participant_toml(pid: str, level: int, kind: str, seed: int | None, notes: s
         f"level = {level}            # prior experience: 0 none, 1 basic, 2 proficient",
         f"kind = {_toml_str(kind)}",
     ]
+    if slot is not None:
+        lines.append(f"{f'slot = {slot}':<21}# counterbalancing slot: fixed at enrolment, "
+                     "never edit")
     if seed is not None:
         lines.append(f"seed = {seed}")
     lines.append(f"notes = {_toml_str(notes)}")
@@ -200,6 +213,59 @@ def participant_toml(pid: str, level: int, kind: str, seed: int | None, notes: s
     return text
 
 
+def free_slot(taken: set[int]) -> int:
+    """The lowest slot nobody holds: a new enrolment continues the counterbalancing order (or
+    fills the place of a participant whose file was removed)."""
+    return next(i for i in range(len(taken) + 1) if i not in taken)
+
+
+def folder_slots(folder: str | os.PathLike[str]) -> dict[int, list[Path]]:
+    """Slot → the files of ``folder`` that hold it (files that do not load are left out)."""
+    out: dict[int, list[Path]] = {}
+    folder = Path(folder)
+    if not folder.is_dir():
+        return out
+    for f in participant_files(folder):
+        try:
+            p = load_participant(f, warn=False)
+        except ConfigError:
+            continue
+        if p.slot is not None:
+            out.setdefault(p.slot, []).append(f)
+    return out
+
+
+def check_slots(participants: list[Participant]) -> None:
+    """Every participant has a slot of their own — among those given and among the other files
+    of their folders (a copied file keeps the slot of the one it was copied from)."""
+    folders: dict[Path, dict[int, list[Path]]] = {}
+    for p in participants:
+        if p.path is not None and p.path.parent not in folders:
+            folders[p.path.parent] = folder_slots(p.path.parent)
+    taken = {s for slots in folders.values() for s in slots}
+    taken |= {p.slot for p in participants if p.slot is not None}
+    holders: dict[int, Participant] = {}
+    for p in participants:
+        where = p.path or p.id
+        if p.slot is None:
+            raise ConfigError(f"{where}: no counterbalancing slot: add slot = "
+                              f"{free_slot(taken)} (the lowest free one); a slot is given once, "
+                              "at enrolment (`tb participants new` writes it), and fixes the "
+                              "participant's block order")
+        other = holders.get(p.slot)
+        if other is None and p.path is not None:
+            for f in folders[p.path.parent].get(p.slot, []):
+                if f.resolve() != p.path.resolve():
+                    other = load_participant(f, warn=False)
+                    break
+        if other is not None and other.id != p.id:
+            raise ConfigError(f"{where}: slot {p.slot} is also the slot of {other.id} "
+                              f"({other.path or other.id}); each participant has their own: "
+                              f"give {p.id} slot {free_slot(taken)} (a copied file keeps the "
+                              "slot of the one it was copied from)")
+        holders[p.slot] = p
+
+
 def default_seed(pid: str) -> int:
     """A seed derived from the id (stable across machines), used when none is given."""
     import hashlib
@@ -208,8 +274,9 @@ def default_seed(pid: str) -> int:
 
 
 def new_participant(folder: str | os.PathLike[str], pid: str, level: int, kind: str = "simulated",
-                    seed: int | None = None, notes: str = "") -> Path:
-    """Write ``<folder>/<id>.toml``; refuses to overwrite, to reuse an id or a seed."""
+                    seed: int | None = None, notes: str = "", slot: int | None = None) -> Path:
+    """Enrol a participant: write ``<folder>/<id>.toml`` with the lowest free counterbalancing
+    slot of the folder (or ``slot``); refuses to overwrite, to reuse an id, a seed or a slot."""
     problem = id_problem(pid)
     if problem:
         raise ConfigError(f"id {pid!r}: {problem}")
@@ -221,6 +288,7 @@ def new_participant(folder: str | os.PathLike[str], pid: str, level: int, kind: 
         seed = default_seed(pid)
     if kind == "human" and seed is not None:
         raise ConfigError("--seed is only for simulated participants")
+    taken: dict[int, Path] = {}
     if folder.is_dir():
         for f in participant_files(folder):
             try:
@@ -231,7 +299,14 @@ def new_participant(folder: str | os.PathLike[str], pid: str, level: int, kind: 
                 raise ConfigError(f"id {pid!r} is already used by {f}")
             if seed is not None and other.seed == seed:
                 raise ConfigError(f"seed {seed} is already used by {f}; pass another --seed")
-    text = participant_toml(pid, level, kind, seed, notes)
+            if other.slot is not None:
+                taken[other.slot] = f
+    if slot is None:
+        slot = free_slot(set(taken))
+    elif slot in taken:
+        raise ConfigError(f"slot {slot} is already held by {taken[slot]}; leave --slot out to "
+                          f"take the lowest free one ({free_slot(set(taken))})")
+    text = participant_toml(pid, level, kind, seed, notes, slot)
     for msg in personal_data_findings(notes):
         warnings.warn(f"notes look like they hold personal data ({msg})", PersonalDataWarning,
                       stacklevel=2)

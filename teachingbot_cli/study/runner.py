@@ -18,7 +18,7 @@ from pathlib import Path
 from typing import Any
 
 from teachingbot_cli.errors import TBError
-from teachingbot_cli.study.participants import Participant, load_participant
+from teachingbot_cli.study.participants import check_slots, load_participant
 from teachingbot_cli.study.protocol import Protocol, load_protocol
 
 THREAD_ENV = ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS", "NUMBA_NUM_THREADS")
@@ -48,11 +48,6 @@ def one_blas_thread() -> None:
     from threadpoolctl import threadpool_limits
 
     threadpool_limits(limits=1)
-
-
-def slots_for(participants: Sequence[Participant]) -> dict[str, int]:
-    """Counterbalancing slot of each participant: its place among the study's ids, sorted."""
-    return {p.id: i for i, p in enumerate(sorted(participants, key=lambda p: p.id))}
 
 
 def resolve_factory(spec: str) -> Callable[..., Any]:
@@ -164,10 +159,6 @@ def plan_jobs(protocol_path: str | Path, participant_paths: Sequence[str | Path]
         raise TBError(f"participant {dup} is given twice")
     if not participants:
         raise TBError("no participants given: use --participant FILE or --participants DIR")
-    from teachingbot_cli.study.methods import get_method
-
-    for m in protocol.study.methods:
-        get_method(m)
     from teachingbot_cli.characters.reference import reference_for
     from teachingbot_cli.study.assignment import stroke_groups
 
@@ -181,8 +172,8 @@ def plan_jobs(protocol_path: str | Path, participant_paths: Sequence[str | Path]
         if not resume and (folder / MANIFEST_NAME).exists():
             raise TBError(f"{folder} already holds a session of {p.id}: use --resume to "
                           "continue it, or choose another --out")
-    slots = slots_for(participants)
-    return [SessionJob(str(Path(protocol_path)), str(p.path), str(out), slots[p.id], resume,
+    check_slots(participants)
+    return [SessionJob(str(Path(protocol_path)), str(p.path), str(out), p.slot, resume,
                        robot, capture, factory, lab) for p in participants]
 
 
