@@ -37,6 +37,7 @@ from teachingbot_cli.record import topics
 from teachingbot_cli.seeding import stream
 from teachingbot_cli.study.capture import CapturedWriting, WritingRequest, WritingSource
 from teachingbot_cli.study.config import MIN_PRETEST_WRITINGS
+from teachingbot_cli.study.lock import LOCK_NAME, SessionLock
 from teachingbot_cli.study.methods import Guidance, Method, Practice, get_method
 from teachingbot_cli.study.operator import Action, AutoOperator, Operator, SessionAborted
 from teachingbot_cli.study.participants import Participant
@@ -120,6 +121,7 @@ class Session:
         self.manifest = None
         self._n_recorded_before = 0
         self._writing_path: Path | None = None  #: the file being recorded (error messages)
+        self._lock = None
         self.stops: list[str] = []
 
     # ------------------------------------------------------------------------------ setup
@@ -166,7 +168,7 @@ class Session:
             if manifest.source_snapshot:
                 self.source.restore(manifest.source_snapshot)
             return manifest
-        if self.folder.exists() and any(self.folder.iterdir()):
+        if self.folder.exists() and any(f.name != LOCK_NAME for f in self.folder.iterdir()):
             raise TBError(f"{self.folder} is not empty but holds no session manifest: choose "
                           "another --out")
         self.folder.mkdir(parents=True, exist_ok=True)
@@ -183,6 +185,18 @@ class Session:
             self.protocol.model_dump(mode="json"), ensure_ascii=False, indent=1) + "\n")
         manifest.save(self.folder)
         return manifest
+
+    def _log_lock_takeover(self) -> None:
+        """The lock file named a runner that no longer holds it: said in the manifest."""
+        prev = self._lock.previous if self._lock is not None else None
+        if prev is None:
+            return
+        state = {False: "no longer running", True: "its pid is in use again, but it held no "
+                 "lock", None: "on another host; it held no lock"}[prev.alive()]
+        self.manifest.add_operator_event(
+            "lock_taken_over", reason=f"the session's lock was left by {prev.describe()} "
+            f"({state}): taken over", data=prev.to_json())
+        self.manifest.save(self.folder)
 
     def _page_json(self) -> dict[str, Any]:
         p = self.protocol.page
@@ -207,7 +221,9 @@ class Session:
         full, file too large) stops it with a :class:`StorageError` naming the file; what was
         recorded before stays listed in the manifest, and ``--resume`` continues from there."""
         try:
-            return self._run()
+            with SessionLock(self.folder) as lock:  # one runner per session folder
+                self._lock = lock
+                return self._run()
         except OSError as e:
             n = len(self.manifest.writings) if self.manifest is not None else 0
             kept = (f"the {n} writing(s) recorded before are kept: fix it and run again with "
@@ -221,6 +237,7 @@ class Session:
         t0 = time.monotonic()
         assignment = self._plan()
         self.manifest = self._open_manifest(assignment)
+        self._log_lock_takeover()
         self._n_recorded_before = len(self.manifest.writings)
         self.page = page_for(self.protocol)
         total = len(assignment.schedule) * writings_per_character(self.protocol)
