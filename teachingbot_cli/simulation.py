@@ -120,13 +120,14 @@ def human_parts(participant, protocol, kind: str, robot: str | None, operator=No
         raise TBError(f"participant {participant.id} is a person: choose how writings are "
                       "captured with --capture prompt, --capture folder:DIR or --capture "
                       "robot-path")
+    tell = getattr(op, "tell", None)
     if kind == "prompt":
-        source = PromptedImages(op, protocol.capture, n_strokes)
+        source = PromptedImages(op, protocol.capture, n_strokes, announce=tell)
     elif kind.startswith("folder"):
         _, _, folder = kind.partition(":")
         if not folder:
             raise TBError("--capture folder needs the folder: --capture folder:DIR")
-        source = WatchedFolder(Path(folder), protocol.capture, n_strokes)
+        source = WatchedFolder(Path(folder), protocol.capture, n_strokes, announce=tell)
     elif kind == "robot-path":
         from teachingbot_cli.study.robot_capture import RobotPenPath
 

@@ -14,6 +14,8 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Literal, Protocol
 
+from rich.markup import escape
+
 from teachingbot_cli.errors import TBError
 from teachingbot_cli.study.capture import WritingRequest
 from teachingbot_cli.study.config import QuestionnaireConfig
@@ -78,12 +80,32 @@ class ScriptedOperator:
 
 
 class ConsoleOperator:
-    """Prompts on the terminal (rich). Enter continues; p pauses; s skips; a aborts."""
+    """Prompts on the terminal (rich). Enter continues; p pauses; s skips; a aborts.
+
+    Text from outside (keys, file names, questionnaire items) is escaped, so that brackets are
+    shown, not read as markup. When the terminal's input is closed (end of file: the runner was
+    started without one, or it went away) nobody can answer: the session stops as aborted, with
+    what was recorded kept, and says so."""
+
+    KEYS = escape("[Enter] go, [p]ause, [s]kip, [a]bort")
 
     def __init__(self, console=None):
         from rich.console import Console
 
         self.console = console or Console(stderr=True)
+
+    def _ask(self, prompt_cls, text: str, key: str, **kwargs):
+        try:
+            return prompt_cls.ask(text, console=self.console, **kwargs)
+        except EOFError:
+            raise SessionAborted(f"the operator's input is closed (end of file) at {key}: "
+                                 "nobody can answer, so the session stops here; what was "
+                                 "recorded is kept — run it again from a terminal with "
+                                 "--resume") from None
+
+    def tell(self, message: str) -> None:
+        """A line for the operator (e.g. what the runner waits for)."""
+        self.console.print(escape(message), highlight=False)
 
     def before_writing(self, request: WritingRequest, guided: bool) -> Action:
         import time
@@ -93,47 +115,51 @@ class ConsoleOperator:
         what = "guided writing" if guided else "writing"
         paused = 0.0
         while True:
-            ans = Prompt.ask(
-                f"next: {what} [bold]{request.key}[/] — [Enter] go, [p]ause, [s]kip, [a]bort",
-                choices=["", "p", "s", "a"], default="", show_choices=False,
-                console=self.console,
+            ans = self._ask(
+                Prompt, f"next: {what} [bold]{escape(request.key)}[/] — {self.KEYS}",
+                request.key, choices=["", "p", "s", "a"], default="", show_choices=False,
+                show_default=False,
             )
             if ans == "":
                 return Action("continue", paused_s=paused)
             if ans == "p":
                 t0 = time.monotonic()
-                Prompt.ask("paused — press Enter to resume", default="", console=self.console)
+                self._ask(Prompt, "paused — press Enter to resume", request.key, default="",
+                          show_default=False)
                 paused += time.monotonic() - t0
             elif ans == "s":
-                reason = Prompt.ask("reason for skipping", console=self.console).strip()
+                reason = self._ask(Prompt, "reason for skipping", request.key).strip()
                 return Action("skip", reason or "no reason given", paused)
             elif ans == "a":
-                reason = Prompt.ask("reason for aborting", console=self.console).strip()
+                reason = self._ask(Prompt, "reason for aborting", request.key).strip()
                 return Action("abort", reason or "no reason given", paused)
 
     def image_for(self, request: WritingRequest) -> Path:
         from rich.prompt import Prompt
 
         while True:
-            text = Prompt.ask(f"image of writing {request.key} (file path)", console=self.console)
+            text = self._ask(Prompt, f"image of writing {escape(request.key)} (file path)",
+                             request.key)
             p = Path(text.strip().strip("'\"")).expanduser()
             if p.is_file():
                 return p
-            self.console.print(f"[red]no such file:[/] {p}")
+            self.console.print(f"[red]no such file:[/] {escape(str(p))}")
 
     def questionnaire(self, cfg: QuestionnaireConfig, groups: Sequence[str]) -> dict[str, dict[str, int]]:
         from rich.prompt import IntPrompt
 
         lo, hi = cfg.scale
-        self.console.print(f"Questionnaire: {lo} = {cfg.anchors[0]}, {hi} = {cfg.anchors[1]}")
+        self.console.print(escape(f"Questionnaire: {lo} = {cfg.anchors[0]}, "
+                                  f"{hi} = {cfg.anchors[1]}"))
         answers: dict[str, dict[str, int]] = {}
         for group in groups if cfg.per_method else ["all"]:
             if cfg.per_method:
-                self.console.print(f"[bold]About the characters of group {group}:[/]")
+                self.console.print(f"[bold]About the characters of group {escape(group)}:[/]")
             answers[group] = {}
             for item in cfg.items:
                 while True:
-                    v = IntPrompt.ask(f"{item.text} [{lo}-{hi}]", console=self.console)
+                    v = self._ask(IntPrompt, escape(f"{item.text} [{lo}-{hi}]"),
+                                  "the questionnaire")
                     if lo <= v <= hi:
                         answers[group][item.id] = v
                         break

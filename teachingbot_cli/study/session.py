@@ -163,8 +163,8 @@ class Session:
             if manifest.plan.extra.get("assignment") != assignment.to_json():
                 raise DataError(f"{path}: the recorded plan differs from this run's plan "
                                 "(different participant set or seed); resume it as it started")
-            for stale in self.folder.glob("*.partial"):
-                stale.rename(stale.with_name(stale.name + ".interrupted"))
+            for stale in sorted(self.folder.glob("*.partial")):  # kept, never overwritten
+                stale.rename(_unused(stale.with_name(stale.name + ".interrupted")))
             if manifest.source_snapshot:
                 self.source.restore(manifest.source_snapshot)
             return manifest
@@ -545,6 +545,16 @@ class _CharacterContext:
     reference: Any
     reference_m: Waypoints
     duration_s: float = 0.0
+
+
+def _unused(path: Path) -> Path:
+    """``path``, or ``path-2``, ``path-3`` … if it is taken (a writing killed again keeps the
+    file of its earlier interruption)."""
+    candidate, n = path, 1
+    while candidate.exists():
+        n += 1
+        candidate = path.with_name(f"{path.name}-{n}")
+    return candidate
 
 
 def _recordable(wp: Waypoints) -> Waypoints:
