@@ -191,15 +191,36 @@ def _short(value: Any, limit: int = 60) -> str:
     return text if len(text) <= limit else text[: limit - 3] + "..."
 
 
+def new_file_mode() -> int:
+    """The mode a file created now gets (0o666 less the umask), as ``open`` would give it."""
+    try:
+        with open("/proc/self/status", encoding="ascii") as f:  # Linux: read, not changed
+            for line in f:
+                if line.startswith("Umask:"):
+                    return 0o666 & ~int(line.split()[1], 8)
+    except (OSError, ValueError, IndexError):
+        pass
+    mask = os.umask(0o022)
+    os.umask(mask)
+    return 0o666 & ~mask
+
+
 def atomic_write_text(path: str | os.PathLike[str], text: str) -> None:
-    """Write a file so that readers see either the old or the new content, never half."""
+    """Write a file so that readers see either the old or the new content, never half. The
+    file keeps its mode, or a new one gets the mode any new file gets (not the owner-only
+    mode of the temporary file it is written as)."""
     from teachingbot_cli.errors import naming_path
 
     p = Path(path)
     with naming_path(p):
         p.parent.mkdir(parents=True, exist_ok=True)
+        try:
+            mode = p.stat().st_mode & 0o7777
+        except FileNotFoundError:
+            mode = new_file_mode()
         fd, tmp = tempfile.mkstemp(dir=p.parent, prefix=f".{p.name}.", suffix=".tmp")
         try:
+            os.fchmod(fd, mode)
             with os.fdopen(fd, "w", encoding="utf-8") as f:
                 f.write(text)
                 f.flush()

@@ -50,3 +50,20 @@ def wait_for_go(participant, protocol, *, capture=None, robot="sim"):
 
 
 WAIT_FOR_GO = "tests.study.factories:wait_for_go"
+
+
+class StopAfterFirstWriting(AutoOperator):
+    def __init__(self):
+        self.n = 0
+
+    def before_writing(self, request, guided):
+        self.n += 1
+        return Action("abort", "test: one writing") if self.n == 2 else Action("continue")
+
+
+def one_writing(participant, protocol, *, capture=None, robot="sim"):
+    return make_participant(participant, protocol, capture=capture, robot=robot,
+                            operator=StopAfterFirstWriting())
+
+
+ONE_WRITING = "tests.study.factories:one_writing"

@@ -101,3 +101,27 @@ def test_a_full_disk_or_file_limit_mid_session_loses_nothing(tb, tmp_path, tiny_
         assert res.exit_code == 0, res.stderr
         doc = json.loads((folder / "manifest.json").read_text(encoding="utf-8"))
         assert doc["status"] == "complete"
+
+
+def test_the_session_files_share_one_mode(tmp_path, tiny_protocol_path, participants_dir):
+    """The manifest is as readable as the recordings: a colleague who can read the data can
+    analyse it (a private temporary file must not become the manifest's mode)."""
+    import stat
+
+    from teachingbot_cli.study.operator import SessionAborted
+    from teachingbot_cli.study.runner import plan_jobs, run_session
+    from tests.study.factories import ONE_WRITING
+
+    old = os.umask(0o027)
+    try:
+        job = plan_jobs(tiny_protocol_path, [participants_dir / "P0-1.toml"], tmp_path,
+                        resume=False, robot="sim", capture=None, factory=ONE_WRITING)[0]
+        with pytest.raises(SessionAborted):
+            run_session(job)
+    finally:
+        os.umask(old)
+    folder = tmp_path / "tiny" / "P0-1"
+    modes = {p.name: stat.S_IMODE(p.stat().st_mode) for p in folder.iterdir()}
+    assert {"manifest.json", "protocol.json", "session.lock"} <= set(modes)
+    assert any(n.endswith(".mcap") for n in modes)
+    assert set(modes.values()) == {0o640}, modes
