@@ -14,6 +14,11 @@
   incomplete (a damaged file). The force of a character is the mean over its counted writings
   of each writing's mean ``|F̂_h|`` per waypoint (``metrics.mean_interaction_force``; pen-down
   ticks are those of a reference stroke, stroke index ≥ 0).
+- A character is counted for its improvements and its force alike: one whose improvement is
+  undefined because no pre-test or no evaluation trial counts (e.g. a session stopped before
+  its evaluation) is left out of the force as well (flag ``force_uncounted``), so Table III's
+  three columns describe the same cells. One with fewer than L trials in a phase counts for
+  all three, with ``n_pre`` / ``n_eval`` saying how many trials D is the mean over.
 - Teaching writings are not part of D (they are practice, guided or by font copy); their M1
   and M2 are still computed for the writings table.
 
@@ -218,6 +223,8 @@ def session_cells(session: SessionRecords, unit: DistanceUnit = "mm"
                 except DataError as e:
                     flags.append(Flag("improvement_undefined", f"{m.upper()}: {e}", pid, char))
         _force(cell, mine, per_writing, flags)
+        if cell.n_guided_counted and not (cell.n_pre and cell.n_eval):
+            _uncount_force(cell, mine, per_writing, flags)
         if char in session.excluded:
             cell.status = "excluded"
             cell.notes.append(f"excluded: {session.excluded[char]}")
@@ -262,6 +269,22 @@ def _phase_trials(session: SessionRecords, char: str, phase: str, mine: list[Wri
             continue
         counted.append(chosen.key)
     return counted
+
+
+def _uncount_force(cell: Cell, mine: list[WritingRecord],
+                   per_writing: dict[str, WritingMetrics], flags: list[Flag]) -> None:
+    """A cell without an improvement (no pre-test or no evaluation trial counts) is left out of
+    the force too: Table III's improvement and force then describe the same cells."""
+    missing = "evaluation" if cell.n_pre else "pre-test"
+    flags.append(Flag("force_uncounted", f"{cell.n_guided_counted} guided writing(s) left out "
+                      f"of the force: no {missing} trial counts, so the character has no "
+                      "improvement either", cell.participant, cell.char))
+    for w in mine:
+        if per_writing[w.key].counted == "force":
+            per_writing[w.key].counted = ""
+    cell.n_guided_counted = 0
+    cell.force_n = cell.force_true_n = float("nan")
+    cell.notes.append(f"force not counted: no {missing} trial counts")
 
 
 def _force(cell: Cell, mine: list[WritingRecord], per_writing: dict[str, WritingMetrics],

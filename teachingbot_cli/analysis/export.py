@@ -19,7 +19,12 @@ import numpy as np
 
 from teachingbot_cli import __version__
 from teachingbot_cli.analysis import columns as cols
-from teachingbot_cli.analysis.records import WritingRecord, find_sessions, load_session
+from teachingbot_cli.analysis.records import (
+    WritingRecord,
+    find_sessions,
+    load_session,
+    unlisted_folders,
+)
 from teachingbot_cli.errors import DataError, TBError, naming_path
 
 FORMATS = ("csv", "parquet")
@@ -51,8 +56,8 @@ class _Sink:
                 df[c.name] = pd.to_numeric(s, errors="coerce").astype("Int64")
             elif c.type == "bool":
                 df[c.name] = s.astype("boolean")
-            else:
-                df[c.name] = s.astype("string")
+            else:  # an empty text cell is a missing value, in CSV and Parquet alike
+                df[c.name] = s.astype("string").replace("", pd.NA)
         return df
 
     def write(self, df) -> None:
@@ -217,7 +222,7 @@ def export(runs: list[str | Path], out: str | Path, *, format: str = "csv",
     if out.exists() and not out.is_dir():
         raise DataError(f"{out} is a file: give a folder for the tables")
     folders = find_sessions(list(runs))
-    flags = check_protocols(folders, allow_mixed)
+    flags = check_protocols(folders, allow_mixed) + unlisted_folders(list(runs))
     out.mkdir(parents=True, exist_ok=True)
     ext = "csv" if format == "csv" else "parquet"
     sinks = {t: _Sink(out / f"{t}.{ext}", format, cols.TABLES[t]) for t in tables

@@ -45,8 +45,9 @@ class Flag:
 
     ``kind`` is one of a fixed vocabulary (see ``docs/analysis.md``): ``session_incomplete``,
     ``session_aborted``, ``character_excluded``, ``writing_skipped``, ``file_missing``,
-    ``file_changed``, ``file_damaged``, ``file_unfinished``, ``file_unlisted``,
-    ``trial_missing``, ``trial_unreadable``, ``guided_stopped``, ``samples_incomplete``,
+    ``file_outside``, ``file_changed``, ``file_damaged``, ``file_unfinished``,
+    ``file_unlisted``, ``manifest_missing``, ``trial_missing``, ``trial_unreadable``,
+    ``guided_stopped``, ``samples_incomplete``, ``force_uncounted``,
     ``improvement_undefined``, ``protocol_file_missing``, ``mixed_protocols``.
     """
 
@@ -185,9 +186,30 @@ def find_sessions(paths: list[str | Path]) -> list[Path]:
                             "(each with a manifest.json)")
     unique = sorted({f.resolve(): f for f in found}.values(), key=lambda f: str(f))
     if not unique:
-        raise DataError(f"no session folders (manifest.json) under {', '.join(map(str, paths))}: "
-                        "give the --out folder of `tb session run`")
+        orphans = unlisted_folders(paths)
+        also = (f" ({orphans[0].message})" if orphans else "")
+        raise DataError(f"no session folders (manifest.json) under {', '.join(map(str, paths))}"
+                        f": give the --out folder of `tb session run`{also}")
     return unique
+
+
+def unlisted_folders(paths: list[str | Path]) -> list[Flag]:
+    """A flag for every folder at or under ``paths`` that holds recordings (``*.mcap``, also
+    unfinished ones) but no session manifest: nothing in it can be analysed, and saying so is
+    the difference between a smaller study and a silently smaller one."""
+    from teachingbot_cli.record.manifest import MANIFEST_NAME
+
+    counts: dict[Path, int] = {}
+    for p in map(Path, paths):
+        if not p.is_dir():
+            continue
+        for f in sorted(p.rglob("*.mcap*")):
+            if f.is_file() and (f.suffix == ".mcap" or ".mcap.partial" in f.name):
+                counts[f.parent] = counts.get(f.parent, 0) + 1
+    return [Flag("manifest_missing", f"{folder} holds {n} recording(s) but no {MANIFEST_NAME}: "
+                 "not analysed — restore the session's manifest (e.g. from a backup) to "
+                 "include it", file=str(folder))
+            for folder, n in sorted(counts.items()) if not (folder / MANIFEST_NAME).is_file()]
 
 
 # ---------------------------------------------------------------------------------------------
@@ -222,7 +244,7 @@ def load_session(folder: str | Path, *, on_samples: SamplesSink | None = None,
     ``lean=False`` reads every file with the robust reader even when it is intact (for
     comparison; the results are the same). A damaged manifest raises a one-line DataError;
     damaged writings never raise."""
-    from teachingbot_cli.record.manifest import load_manifest
+    from teachingbot_cli.record.manifest import entry_path, load_manifest
 
     folder = Path(folder)
     manifest = load_manifest(folder)
@@ -260,9 +282,15 @@ def load_session(folder: str | Path, *, on_samples: SamplesSink | None = None,
     for entry in manifest.writings:
         if entry.key == "questionnaire":
             continue
-        path = folder / entry.file
+        path = entry_path(folder, entry)
         char = _parse_key(entry.key)[0]
         problems: list[str] = []
+        if path is None:
+            flags.append(Flag("file_outside", f"the manifest lists {entry.file}, outside the "
+                              "session folder: not read, writing not analysed", pid, char,
+                              entry.key, entry.file))
+            writings.append(_from_manifest_only(pid, entry, manifest, readable=False))
+            continue
         if not path.is_file():
             flags.append(Flag("file_missing", f"file {entry.file} is missing: writing not "
                               "analysed", pid, char, entry.key, entry.file))

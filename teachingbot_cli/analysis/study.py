@@ -14,7 +14,13 @@ import os
 from dataclasses import dataclass
 from pathlib import Path
 
-from teachingbot_cli.analysis.records import Flag, SessionRecords, find_sessions, load_session
+from teachingbot_cli.analysis.records import (
+    Flag,
+    SessionRecords,
+    find_sessions,
+    load_session,
+    unlisted_folders,
+)
 from teachingbot_cli.errors import DataError
 
 
@@ -82,7 +88,7 @@ def load_study(paths: list[str | Path], *, allow_mixed: bool = False,
     """Find, check and read every session under ``paths`` (see the module docstring); with
     ``unit``, each session's writing distances are computed where it was read."""
     folders = find_sessions(list(paths))
-    flags = check_protocols(folders, allow_mixed)
+    flags = check_protocols(folders, allow_mixed) + unlisted_folders(list(paths))
     jobs = default_jobs() if jobs is None else max(1, int(jobs))
     if jobs <= 1 or len(folders) <= 1:
         sessions = [_load_one(str(f), unit) for f in folders]

@@ -27,9 +27,31 @@ def _f(v: float | None, fmt: str = ".2f") -> str:
     return "—" if v is None else format(v, fmt)
 
 
-def _print(results, holm: bool) -> None:
+def _table(title: str, headers: list[str], rows: list[list[str]], *, names: tuple[str, ...] = (),
+           left: tuple[str, ...] = ()):
+    """A compact table that fits 80 columns: the ``names`` columns (methods) are never wrapped
+    or cut, and every other cell wraps only at its spaces (``5.93 ±`` over ``18.55``) — each
+    column is at least as wide as its longest word, so no number is ever cut or folded."""
+    from rich import box
     from rich.table import Table
 
+    table = Table(title=title, box=box.SIMPLE_HEAD, padding=(0, 1, 0, 0), pad_edge=False,
+                  show_edge=False)
+    for j, h in enumerate(headers):
+        cells = [r[j] for r in rows]
+        if h in names:
+            table.add_column(h, no_wrap=True,
+                             min_width=max([len(h), *(len(c) for c in cells)]))
+        else:
+            words = [w for c in cells for w in c.split()] or [""]
+            table.add_column(h, justify="left" if h in left else "right",
+                             min_width=max(len(w) for w in words), overflow="fold")
+    for r in rows:
+        table.add_row(*r)
+    return table
+
+
+def _print(results, holm: bool) -> None:
     from teachingbot_cli.analysis import paper
 
     doc = results.to_json()
@@ -49,47 +71,42 @@ def _print(results, holm: bool) -> None:
         for st, ids in sorted(by_status.items())) + f"; {excluded} character(s) excluded by "
         "the sessions", highlight=False)
 
-    t3 = Table(title="Table III: average similarity improvement and interaction force "
-                     "(mean ± SD over participant × character)")
-    for col in ("Method", "M1 %", "M2 %", "Force N", "cells", "paper M1 %", "paper M2 %",
-                "paper force N"):
-        t3.add_column(col, justify="left" if col == "Method" else "right")
+    rows = []
     for r in doc["table3"]:
         ref = r["paper"] or {}
-        t3.add_row(r["method"], _pm(r["m1"]), _pm(r["m2"]), _pm(r["force"]), str(r["m1"]["n"]),
-                   _pm(ref.get("m1")), _pm(ref.get("m2")), _pm(ref.get("force")))
-    console.print(t3)
+        rows.append([r["method"], _pm(r["m1"]), _pm(r["m2"]), _pm(r["force"]),
+                     str(r["m1"]["n"]), _pm(ref.get("m1")), _pm(ref.get("m2")),
+                     _pm(ref.get("force"))])
+    console.print(_table("Table III: average similarity improvement and interaction force "
+                         "(mean ± SD over participant × character)",
+                         ["Method", "M1 %", "M2 %", "Force N", "cells", "paper M1 %",
+                          "paper M2 %", "paper force N"], rows, names=("Method",)))
 
-    tt = Table(title="Paired t-tests across participants (A − B, per-participant means)")
     cols = ["metric", "A", "B", "n", "mean diff", "95 % CI", "t", "df", "p", "d_z"]
     if holm:
         cols.insert(9, "p Holm")
-    for col in cols:
-        tt.add_column(col, justify="left" if col in ("metric", "A", "B") else "right")
+    rows = []
     for t in doc["tests"]["results"]:
         row = [t["metric"], t["a"], t["b"], str(t["n"]), _f(t["mean_diff"]),
                f"[{_f(t['ci_low'])}, {_f(t['ci_high'])}]", _f(t["t"]), str(t["df"]),
                _p(t["p"]), _f(t["d_z"])]
         if holm:
             row.insert(9, _p(t["p_holm"]))
-        tt.add_row(*row)
-    console.print(tt)
+        rows.append(row)
+    console.print(_table("Paired t-tests across participants (A − B, per-participant means)",
+                         cols, rows, names=("A", "B"), left=("metric",)))
 
     for title, key, by in (("By stroke count", "by_stroke_count", "strokes"),
                            ("By experience level", "by_level", "level")):
-        tb = Table(title=f"{title} (mean ± SD over cells)")
-        tb.add_column("method")
-        tb.add_column(by, justify="right")
-        for m in ("m1", "m2", "force"):
-            tb.add_column({"m1": "M1 %", "m2": "M2 %", "force": "force N"}[m], justify="right")
         groups: dict = {}
         for r in doc[key]:
             groups.setdefault((r["method"], r[by]), {})[r["metric"]] = r
-        for (method, g), per in groups.items():
-            tb.add_row(method, str(g), *(_pm(per.get(m)) + (f" ({per[m]['n']})" if m in per
-                                                            else "") for m in
-                                         ("m1", "m2", "force")))
-        console.print(tb)
+        rows = [[method, str(g), *(_pm(per.get(m)) + (f" ({per[m]['n']})" if m in per else "")
+                                   for m in ("m1", "m2", "force"))]
+                for (method, g), per in groups.items()]
+        console.print(_table(f"{title} (mean ± SD over cells)",
+                             ["method", by, "M1 %", "M2 %", "force N"], rows,
+                             names=("method",)))
 
     flags = doc["flags"]
     if flags:
@@ -100,8 +117,9 @@ def _print(results, holm: bool) -> None:
                           highlight=False)
         for f in flags:
             if f["kind"] in ("file_damaged", "file_changed", "file_missing", "file_unfinished",
-                             "file_unlisted", "session_incomplete", "session_aborted",
-                             "mixed_protocols", "samples_incomplete", "trial_unreadable"):
+                             "file_unlisted", "file_outside", "manifest_missing",
+                             "session_incomplete", "session_aborted", "mixed_protocols",
+                             "samples_incomplete", "trial_unreadable"):
                 where = " ".join(x for x in (f["participant"], f["key"] or f["char"]) if x)
                 err_console.print(f"  {f['kind']}: {where + ': ' if where else ''}"
                                   f"{f['message']}", highlight=False, soft_wrap=True)

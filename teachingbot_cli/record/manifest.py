@@ -230,13 +230,28 @@ def load_manifest(folder_or_file: str | os.PathLike[str]) -> SessionManifest:
                         f"{describe_validation_error(e, data)}") from None
 
 
+def entry_path(folder: str | os.PathLike[str], entry: WritingEntry) -> Path | None:
+    """The file of a listed writing, or None when the entry points outside the session folder
+    (an absolute path, ``..``, or a link leading out): such a file is never read."""
+    folder = Path(folder)
+    path = folder / entry.file
+    try:
+        path.resolve().relative_to(folder.resolve())
+    except ValueError:
+        return None
+    return path
+
+
 def check_files(folder: str | os.PathLike[str], manifest: SessionManifest) -> list[str]:
-    """Every listed writing whose file is missing or differs from what was recorded (one line
-    each); an empty list means the folder matches its manifest."""
+    """Every listed writing whose file is missing, outside the folder, or differs from what was
+    recorded (one line each); an empty list means the folder matches its manifest."""
     folder = Path(folder)
     problems = []
     for w in manifest.writings:
-        path = folder / w.file
+        path = entry_path(folder, w)
+        if path is None:
+            problems.append(f"{w.key}: file {w.file} lies outside the session folder")
+            continue
         if not path.is_file():
             problems.append(f"{w.key}: file {w.file} is missing")
             continue

@@ -25,7 +25,12 @@ import numpy as np
 from teachingbot_cli.errors import DataError
 from teachingbot_cli.record import samples as sample_codec
 from teachingbot_cli.record import topics
-from teachingbot_cli.record.manifest import SessionManifest, check_files, load_manifest
+from teachingbot_cli.record.manifest import (
+    SessionManifest,
+    check_files,
+    entry_path,
+    load_manifest,
+)
 from teachingbot_cli.record.writer import PARTIAL_SUFFIX
 
 MAGIC = b"\x89MCAP0\r\n"
@@ -359,8 +364,8 @@ def read_session(folder: str | os.PathLike[str], *, decode_samples: bool = True)
     problems = check_files(folder, manifest)
     writings: dict[str, WritingData] = {}
     for w in manifest.writings:
-        path = folder / w.file
-        if not path.is_file():
+        path = entry_path(folder, w)
+        if path is None or not path.is_file():
             continue
         data = read_writing(path, decode_samples=decode_samples)
         writings[w.key] = data
