@@ -214,8 +214,12 @@ def force_per_waypoint(f_h: np.ndarray, stroke: np.ndarray, counts: Sequence[int
         ticks = np.flatnonzero(s == k)
         means = np.full(n_k, np.nan)
         if len(ticks):
-            tau = np.arange(len(ticks)) / max(len(ticks) - 1, 1)
-            wp = np.minimum(np.floor(tau * (n_k - 1) + 0.5).astype(int), n_k - 1)
+            # nearest waypoint phase i/(n − 1) to the tick phase j/(T − 1), ties to the later:
+            # i = floor(j (n − 1)/(T − 1) + ½), in integers (floating point would round some
+            # exact halves down)
+            span = max(len(ticks) - 1, 1)
+            j = np.arange(len(ticks), dtype=np.int64)
+            wp = np.minimum((2 * j * (n_k - 1) + span) // (2 * span), n_k - 1)
             sel = keep[ticks]
             sums = np.bincount(wp[sel], weights=magnitude[ticks][sel], minlength=n_k)
             hits = np.bincount(wp[sel], minlength=n_k)

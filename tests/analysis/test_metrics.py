@@ -216,3 +216,24 @@ def test_bad_waypoints_are_one_line_errors(character):
         M.m1(Waypoints((np.zeros((0, 2)),)), character)
     with pytest.raises(DataError, match="at least one writing"):
         M.phase_distance("m1", [], character)
+
+
+@pytest.mark.parametrize("ticks, waypoints", [(23, 12), (27, 14), (45, 23), (201, 51)])
+def test_a_tick_halfway_between_two_waypoints_goes_to_the_later_one(ticks, waypoints):
+    """The documented rule in exact arithmetic: tick j of T has phase j/(T − 1) and belongs to
+    the nearest waypoint phase i/(n − 1), ties to the later one. (With these sizes some tick
+    lies exactly halfway, where floating point rounding would pick the earlier waypoint.)"""
+    from fractions import Fraction
+
+    f = np.zeros((ticks, 3))
+    f[:, 0] = np.arange(ticks) + 1.0  # |F| tells the ticks apart
+    want: list[list[float]] = [[] for _ in range(waypoints)]
+    ties = 0
+    for j in range(ticks):
+        pos = Fraction(j * (waypoints - 1), ticks - 1)
+        i = int(pos) + (1 if pos - int(pos) >= Fraction(1, 2) else 0)
+        ties += pos - int(pos) == Fraction(1, 2)
+        want[min(i, waypoints - 1)].append(j + 1.0)
+    assert ties, "the case must hold a tie"
+    per = M.force_per_waypoint(f, np.zeros(ticks, int), (waypoints,))[0]
+    assert np.allclose(per, [np.mean(w) if w else np.nan for w in want], equal_nan=True)
