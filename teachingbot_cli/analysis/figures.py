@@ -15,8 +15,10 @@
   participant's characters of one stroke count, one per method; pre-test (red) and evaluation
   (black) writings aligned as M1 aligns them (centres) and as M2 does (stroke starts).
 
-Coordinates are workspace millimetres, y up the page. Characters are written by their glyph
-when a CJK font is installed, else as ``U+XXXX``.
+Coordinates are workspace millimetres, y up the page. Characters are written as themselves
+(口), in glyphs made from the character data's own stroke outlines (:mod:`.glyphs`), so a
+machine without a CJK font draws them too; only without the character data is an installed CJK
+font used, and without either a character is written as ``U+53E3``.
 """
 
 from __future__ import annotations
@@ -60,9 +62,13 @@ def _cjk_font() -> str | None:
     return next((f for f in CJK_FONTS if f in names), None)
 
 
+_DRAWABLE: set[str] = set()  # characters the text fonts set up by _style can draw
+
+
 def char_label(char: str) -> str:
-    """The character as figure text: its glyph if a CJK font is installed, else U+XXXX."""
-    if _cjk_font() or all(ord(c) < 0x2E80 for c in char):
+    """The character as figure text: itself when the figures' fonts can draw it (see
+    :func:`_style`), else ``U+XXXX``."""
+    if all(c in _DRAWABLE or ord(c) < 0x2E80 for c in char) or _cjk_font():
         return char
     return " ".join(f"U+{ord(c):04X}" for c in char)
 
@@ -72,12 +78,21 @@ def char_slug(char: str) -> str:
     return "".join(c if c.isascii() and c.isalnum() else f"u{ord(c):04x}" for c in char)
 
 
-def _style(plt) -> None:
-    font = _cjk_font()
+def _style(plt, chars: str = "") -> None:
+    """The figures' look; text in DejaVu Sans, with the characters ``chars`` drawn from the
+    character data's outlines (or an installed CJK font when the data is not at hand)."""
+    from teachingbot_cli.analysis.glyphs import glyph_family
+
     plt.rcParams.update({"font.size": 9, "axes.spines.top": False, "axes.spines.right": False,
-                         "savefig.dpi": 130, "figure.dpi": 100})
+                         "savefig.dpi": 130, "figure.dpi": 100, "font.family": ["sans-serif"]})
+    family = glyph_family(chars) if chars else None
+    if family is not None:
+        plt.rcParams["font.family"] = ["DejaVu Sans", family]
+        _DRAWABLE.update(chars)
+        return
+    font = _cjk_font()
     if font:
-        plt.rcParams["font.sans-serif"] = [font, "DejaVu Sans"]
+        plt.rcParams["font.family"] = ["DejaVu Sans", font]
 
 
 # ---------------------------------------------------------------------------------------------
@@ -244,7 +259,7 @@ def adaptation_figure(session, char: str, counted_pre: Sequence[str] = ()):
     from teachingbot_cli.errors import DataError
 
     plt = _plt()
-    _style(plt)
+    _style(plt, char)
     teaching = {w.iteration: w for w in session.writings
                 if w.char == char and w.phase == "teaching" and w.guided
                 and "training" in w.waypoints and w.iteration is not None}
@@ -320,10 +335,10 @@ def writings_figure(session, stroke_count: int, cells, counted: dict[str, str]):
     """Pre-test (red) and evaluation (black) writings of one participant's characters with
     ``stroke_count`` strokes, one column per method; top row aligned as M1, bottom as M2."""
     plt = _plt()
-    _style(plt)
     mine = cells[(cells["participant"] == session.participant)
                  & (cells["strokes"] == stroke_count)]
     cols = list(mine[["char", "method"]].itertuples(index=False))
+    _style(plt, "".join(c for c, _ in cols))
     fig, axes = plt.subplots(2, max(len(cols), 1), figsize=(2.4 * max(len(cols), 1), 4.6),
                              squeeze=False)
     for j, (char, method) in enumerate(cols):
