@@ -2,10 +2,12 @@
 
 Foxglove's own schemas are used where one fits, so that Foxglove shows those topics without
 set-up: ``foxglove.CompressedImage`` (the writing as PNG), ``foxglove.Log`` (a readable line per
-event) and ``foxglove.SceneUpdate`` (waypoint sets as lines and spheres in the 3D panel). They
-are written here as JSON Schema dicts that match Foxglove's published definitions for the
-fields TeachingBot uses; JSON-encoded Foxglove messages carry bytes as base64 strings and times
-as ``{sec, nsec}``.
+event) and ``foxglove.SceneUpdate`` (waypoint sets as lines and spheres in the 3D panel). Their
+JSON Schemas are Foxglove's own, copied unchanged from the ``@foxglove/schemas`` npm package
+(``record/foxglove/*.json``, MIT; the test suite checks them against the package), and a file
+stores them as they are; JSON-encoded Foxglove messages carry bytes as base64 strings and
+times as ``{sec, nsec}``, and fill every field the schema requires (a scene entity lists all
+eight primitive arrays, most of them empty).
 
 TeachingBot's own messages (``teachingbot.*``) are JSON with a JSON Schema, except the 1 kHz
 control sample: that one is protobuf, with a descriptor built from :data:`SAMPLE_FIELDS`
@@ -22,6 +24,7 @@ from __future__ import annotations
 import json
 from dataclasses import dataclass
 from functools import cache
+from pathlib import Path
 from typing import Any
 
 JSON_SCHEMA_DIALECT = "https://json-schema.org/draft/2020-12/schema"
@@ -39,15 +42,6 @@ _TIME = {
     "title": "time",
     "properties": {
         "sec": {"type": "integer", "minimum": 0},
-        "nsec": {"type": "integer", "minimum": 0, "maximum": 999_999_999},
-    },
-    "required": ["sec", "nsec"],
-}
-_DURATION = {
-    "type": "object",
-    "title": "duration",
-    "properties": {
-        "sec": {"type": "integer"},
         "nsec": {"type": "integer", "minimum": 0, "maximum": 999_999_999},
     },
     "required": ["sec", "nsec"],
@@ -73,29 +67,6 @@ def _object(props: dict[str, Any], required: list[str], title: str, description:
         "additionalProperties": False,
     }
 
-
-_XYZ = {
-    "type": "object",
-    "properties": {"x": _NUMBER, "y": _NUMBER, "z": _NUMBER},
-    "required": ["x", "y", "z"],
-}
-_QUATERNION = {
-    "type": "object",
-    "properties": {"x": _NUMBER, "y": _NUMBER, "z": _NUMBER, "w": _NUMBER},
-    "required": ["x", "y", "z", "w"],
-}
-_POSE = {
-    "type": "object",
-    "title": "foxglove.Pose",
-    "properties": {"position": {**_XYZ, "title": "foxglove.Vector3"},
-                   "orientation": {**_QUATERNION, "title": "foxglove.Quaternion"}},
-}
-_COLOR = {
-    "type": "object",
-    "title": "foxglove.Color",
-    "properties": {"r": _NUMBER, "g": _NUMBER, "b": _NUMBER, "a": _NUMBER},
-    "required": ["r", "g", "b", "a"],
-}
 
 # ---------------------------------------------------------------------------------------------
 # The 1 kHz control sample: one table drives the protobuf descriptor and the JSON Schema.
@@ -318,97 +289,25 @@ QUESTIONNAIRE = _object(
 # ---------------------------------------------------------------------------------------------
 # Foxglove schemas (fields as Foxglove defines them)
 
-COMPRESSED_IMAGE = {
-    "$schema": JSON_SCHEMA_DIALECT,
-    "title": "foxglove.CompressedImage",
-    "description": "A compressed image",
-    "type": "object",
-    "properties": {
-        "timestamp": {**_TIME, "description": "Timestamp of image"},
-        "frame_id": {**_STR, "description": "Frame of reference for the image"},
-        "data": {"type": "string", "contentEncoding": "base64",
-                 "description": "Compressed image data"},
-        "format": {**_STR, "description": "Image format (png, jpeg, webp)"},
-    },
-    "required": ["timestamp", "frame_id", "data", "format"],
-}
+FOXGLOVE_DIR = Path(__file__).with_name("foxglove")
 
-LOG_LEVELS = {"UNKNOWN": 0, "DEBUG": 1, "INFO": 2, "WARNING": 3, "ERROR": 4, "FATAL": 5}
-LOG = {
-    "$schema": JSON_SCHEMA_DIALECT,
-    "title": "foxglove.Log",
-    "description": "A log message",
-    "type": "object",
-    "properties": {
-        "timestamp": {**_TIME, "description": "Timestamp of log message"},
-        "level": {"title": "foxglove.LogLevel",
-                  "oneOf": [{"title": k, "const": v} for k, v in LOG_LEVELS.items()]},
-        "message": _STR,
-        "name": {**_STR, "description": "Process or node name"},
-        "file": _STR,
-        "line": _NONNEG_INT,
-    },
-    "required": ["timestamp", "level", "message", "name", "file", "line"],
-}
 
-LINE_STRIP, LINE_LOOP, LINE_LIST = 0, 1, 2
-_LINE = {
-    "type": "object",
-    "title": "foxglove.LinePrimitive",
-    "properties": {
-        "type": {"title": "foxglove.LineType",
-                 "oneOf": [{"title": "LINE_STRIP", "const": 0}, {"title": "LINE_LOOP", "const": 1},
-                           {"title": "LINE_LIST", "const": 2}]},
-        "pose": _POSE,
-        "thickness": _NUMBER,
-        "scale_invariant": {"type": "boolean"},
-        "points": _rows({**_XYZ, "title": "foxglove.Point3"}),
-        "color": _COLOR,
-        "colors": _rows(_COLOR),
-        "indices": _rows(_NONNEG_INT),
-    },
-}
-_SPHERE = {
-    "type": "object",
-    "title": "foxglove.SpherePrimitive",
-    "properties": {"pose": _POSE, "size": {**_XYZ, "title": "foxglove.Vector3"}, "color": _COLOR},
-}
-SCENE_UPDATE = {
-    "$schema": JSON_SCHEMA_DIALECT,
-    "title": "foxglove.SceneUpdate",
-    "description": "An update to the entities displayed in a 3D scene",
-    "type": "object",
-    "properties": {
-        "deletions": _rows({
-            "type": "object",
-            "title": "foxglove.SceneEntityDeletion",
-            "properties": {
-                "timestamp": _TIME,
-                "type": {"oneOf": [{"title": "MATCHING_ID", "const": 0},
-                                   {"title": "ALL", "const": 1}]},
-                "id": _STR,
-            },
-        }),
-        "entities": _rows({
-            "type": "object",
-            "title": "foxglove.SceneEntity",
-            "properties": {
-                "timestamp": _TIME,
-                "frame_id": _STR,
-                "id": _STR,
-                "lifetime": _DURATION,
-                "frame_locked": {"type": "boolean"},
-                "metadata": _rows({
-                    "type": "object",
-                    "title": "foxglove.KeyValuePair",
-                    "properties": {"key": _STR, "value": _STR},
-                }),
-                "lines": _rows(_LINE),
-                "spheres": _rows(_SPHERE),
-            },
-        }),
-    },
-}
+def _foxglove(name: str) -> dict[str, Any]:
+    """The official JSON Schema of ``foxglove.<name>`` (see the module docstring)."""
+    return json.loads((FOXGLOVE_DIR / f"{name}.json").read_text(encoding="utf-8"))
+
+
+COMPRESSED_IMAGE = _foxglove("CompressedImage")
+LOG = _foxglove("Log")
+SCENE_UPDATE = _foxglove("SceneUpdate")
+LOG_LEVELS = {c["title"]: c["const"] for c in LOG["properties"]["level"]["oneOf"]}
+LINE_STRIP, LINE_LOOP, LINE_LIST = (
+    next(c["const"] for c in SCENE_UPDATE["properties"]["entities"]["items"]["properties"]
+         ["lines"]["items"]["properties"]["type"]["oneOf"] if c["title"] == t)
+    for t in ("LINE_STRIP", "LINE_LOOP", "LINE_LIST"))
+SCENE_PRIMITIVES = ("arrows", "cubes", "spheres", "cylinders", "lines", "triangles", "texts",
+                    "models")
+"""The primitive arrays of a ``foxglove.SceneEntity`` (all required)."""
 
 # ---------------------------------------------------------------------------------------------
 # Registry

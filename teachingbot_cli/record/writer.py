@@ -304,7 +304,7 @@ class WritingRecorder:
             "timestamp": self._time(t), "frame_id": "workspace", "id": topic,
             "lifetime": {"sec": 0, "nsec": 0}, "frame_locked": False,
             "metadata": [{"key": "topic", "value": topic}],
-            "lines": [], "spheres": [],
+            **{kind: [] for kind in schemas.SCENE_PRIMITIVES},
         }
         if topic == topics.VIAPOINTS:
             for s in wp.strokes:

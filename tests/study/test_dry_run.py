@@ -5,6 +5,7 @@ from __future__ import annotations
 import json
 
 from teachingbot_cli.record.reader import read_writing
+from tests.foxglove import check_foxglove_messages
 
 
 def test_quick_protocol_dry_run_with_two_processes(tb, tmp_path, participants_dir):
@@ -22,6 +23,10 @@ def test_quick_protocol_dry_run_with_two_processes(tb, tmp_path, participants_di
         for w in manifest["writings"]:
             data = read_writing(folder / w["file"])
             assert data.finished, data.report()
+        # an independent reader and the official Foxglove schemas: every foxglove.* message
+        # of the quick study is valid and every stored schema is the official one
+        seen = check_foxglove_messages(folder)
+        assert {"foxglove.SceneUpdate", "foxglove.CompressedImage", "foxglove.Log"} <= set(seen)
 
 
 def test_one_process_gives_the_files_of_two(tb, tmp_path, participants_dir):
