@@ -47,7 +47,8 @@ WRITINGS = [
                             "(guided)"),
     C("counted", "string", "", "D_pre or D_eval: the trial's attempt that counts for D; force: a "
                                "guided writing in the force; empty: not counted"),
-    C("duration_s", "float", "s", "duration of the writing"),
+    C("duration_s", "float", "s", "length of the writing's recording (its /writing message's "
+                                  "end − start time)"),
     C("m1", "float", "mm|px", "M1 of this writing (the analysis unit); empty if not measurable"),
     C("m2", "float", "mm|px", "M2 of this writing; empty if not measurable"),
     C("force_n", "float", "N", "mean |F̂_h| per waypoint (guided writings with complete "

@@ -363,6 +363,8 @@ class Session:
             if measured is not None:
                 rec.waypoints(topics.WRITTEN, _recordable(measured.waypoints),
                               t=captured.duration_s, status=list(measured.statuses))
+            # duration_s: the recording's length (its /writing message says the same);
+            # writing_s (in measured.summary()): the writing's own time, Δt_c
             summary = {"duration_s": float(captured.duration_s),
                        **(measured.summary() if measured else {"usable": False})}
             rec.close("completed", end_t=captured.duration_s, extra={"measured": summary,
@@ -429,7 +431,8 @@ class Session:
             else:
                 self.stops.append(f"{key}: {gw.stop_reason}")
             status = "completed" if gw.completed else "stopped"
-            summary = {"duration_s": round(float(gw.t[-1]) if n else 0.0, 6),
+            summary = {"duration_s": float(gw.t[-1]) if n else 0.0,  # the recording's length
+                       "writing_s": measured.duration_s if measured else None,  # pen-down time
                        "usable": measured is not None, "stop_reason": gw.stop_reason,
                        "ticks": int(n), "mean_force_n": _mean_force(gw, stroke),
                        "stretch": round(reference.stretch, 6)}
@@ -514,7 +517,8 @@ class Session:
             statuses = tuple(s.get("status", "found") for s in msgs[-1]["strokes"])
             s = entry.summary
             measured = Measured(wp, statuses, tuple(s.get("scores", [1.0] * len(wp))),
-                                s.get("source", "robot"), float(s.get("duration_s", 0.0)))
+                                s.get("source", "robot"),
+                                float(s.get("writing_s", s.get("duration_s")) or 0.0))
         return WritingOutcome(key, entry.status, measured, dict(entry.summary))
 
     # ------------------------------------------------------------------------------ end

@@ -33,7 +33,7 @@ class Measured:
     statuses: tuple[str, ...]
     scores: tuple[float, ...]
     source: str  #: "image" or "pen_path"
-    duration_s: float
+    duration_s: float  #: Δt_c: how long the writing took (not the recording's length)
     issues: tuple[str, ...] = ()
     normalised_image: np.ndarray | None = field(default=None, repr=False)
 
@@ -47,7 +47,9 @@ class Measured:
         return {
             "source": self.source,
             "usable": self.usable,
-            "duration_s": float(self.duration_s),  # exact: a resumed session re-reads it as Δt_c
+            # the writing's own time Δt_c (exact: a resumed session re-reads it); the
+            # recording's length is the summary's ``duration_s``, set by the session
+            "writing_s": float(self.duration_s),
             "strokes": list(self.statuses),
             "scores": [round(s, 4) for s in self.scores],
             "issues": list(self.issues),
