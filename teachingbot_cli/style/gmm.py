@@ -68,6 +68,9 @@ def gmr(weights: np.ndarray, means: np.ndarray, covariances: np.ndarray, t: np.n
     mu = np.asarray(means, dtype=float)
     cov = np.asarray(covariances, dtype=float)
     t = np.asarray(t, dtype=float).reshape(-1)
+    for name, a in (("weights", w), ("means", mu), ("covariances", cov), ("t", t)):
+        if not np.all(np.isfinite(a)):
+            raise DataError(f"gmr: {name} contain NaN or infinite values")
     mu_t, var_t = mu[:, 0], cov[:, 0, 0]
     # log h_z N(t; μ_z^t, Σ_z^tt), normalised over z in log space (far tails stay finite)
     dt = t[:, None] - mu_t[None, :]

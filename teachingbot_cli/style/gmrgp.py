@@ -125,6 +125,13 @@ class GaussianPath:
         return (draws[0] if size is None else draws), used
 
 
+def _finite(where: str, **arrays) -> None:
+    """NaN or infinity would come out as a plan of NaN waypoints: refused, naming the input."""
+    for name, a in arrays.items():
+        if not np.all(np.isfinite(np.asarray(a, dtype=float))):
+            raise DataError(f"gp {where}: {name} contains NaN or infinite values")
+
+
 def _flat_index(points: np.ndarray) -> np.ndarray:
     """Rows of the 2n-vector that belong to the given waypoint indices (both axes)."""
     return (2 * np.asarray(points, dtype=np.intp)[:, None] + np.arange(2)).reshape(-1)
@@ -143,6 +150,7 @@ def condition(
     factor of K_oo + N (jitter added only if that fails). ``noise`` N is a variance (m², white
     noise: N = s I) or the ``(2k, 2k)`` point-major covariance of the observations' noise.
     """
+    _finite("condition", prior=prior.mean, prior_cov=prior.cov, values=values, noise=noise)
     idx = _flat_index(points)
     k_so = prior.cov[:, idx]
     n_mat = np.asarray(noise, dtype=float)
@@ -167,6 +175,8 @@ def fuse(
 
     Σ = Σ_L S⁻¹ Σ_V, μ = μ₀ + Σ_V S⁻¹ (μ_L − μ₀) + Σ_L S⁻¹ (μ_V − μ₀), S = Σ_L + Σ_V + jitter I.
     """
+    _finite("fuse", mean_l=given_l.mean, cov_l=given_l.cov, mean_v=given_v.mean,
+            cov_v=given_v.cov, prior_mean=prior_mean)
     s_l, s_v = given_l.cov, given_v.cov
     chol, _ = robust_cholesky(s_l + s_v, jitter, always=True)
     x = cho_solve((chol, True), s_v, check_finite=False)  # S⁻¹ Σ_V; Σ_V S⁻¹ = xᵀ

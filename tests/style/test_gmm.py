@@ -163,3 +163,18 @@ def test_impossible_hyper_parameters_are_one_line_errors():
 def test_a_single_point_is_rejected():
     with pytest.raises(DataError, match="no spatial extent"):
         StyleModel(1).fit(np.zeros((3, 10, 2)))
+
+
+@pytest.mark.parametrize("bad", [np.nan, np.inf])
+@pytest.mark.parametrize("where", ["weights", "means", "covariances", "t"])
+def test_gmr_refuses_non_finite_input(bad, where):
+    """The low-level GMR refuses NaN and infinity as StyleModel.fit and regress do."""
+    args = {"weights": np.array([0.5, 0.5]),
+            "means": np.array([[0.2, 0.0, 0.0], [0.8, 0.01, 0.0]]),
+            "covariances": np.tile(np.eye(3) * 1e-2, (2, 1, 1)),
+            "t": np.linspace(0, 1, 5)}
+    gmr(**args)  # finite: fine
+    args[where] = np.array(args[where], dtype=float)
+    args[where].flat[0] = bad
+    with pytest.raises(DataError, match=f"{where}.*NaN or infinite"):
+        gmr(**args)

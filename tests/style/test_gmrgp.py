@@ -412,3 +412,24 @@ def test_bad_gp_inputs_are_one_line_errors():
         model.given_writings(np.full((3, 10, 2), np.inf))
     with pytest.raises(TBError, match="white noise has no noise_length_m"):
         fit_hyperparameters([np.zeros((3, 10, 2))], None, gp(), fit=("noise_length_m",))
+
+
+@pytest.mark.parametrize("bad", [np.nan, np.inf, -np.inf])
+def test_the_low_level_functions_refuse_non_finite_input(bad):
+    """GP conditioning and fusion refuse NaN and infinity as the public entry points do, rather
+    than turn them into a plan of NaN waypoints."""
+    from teachingbot_cli.style.gmrgp import condition
+
+    n = 4
+    prior = GaussianPath(np.zeros((n, 2)), np.eye(2 * n) * 1e-4)
+    with pytest.raises(DataError, match="NaN or infinite"):
+        condition(prior, np.array([1]), np.array([[bad, 0.0]]), 1e-6, jitter=1e-12)
+    with pytest.raises(DataError, match="NaN or infinite"):
+        condition(prior, np.array([1]), np.zeros((1, 2)), bad, jitter=1e-12)
+    broken = GaussianPath(np.zeros((n, 2)), np.where(np.eye(2 * n) > 0, bad, 0.0))
+    with pytest.raises(DataError, match="NaN or infinite"):
+        condition(broken, np.array([1]), np.zeros((1, 2)), 1e-6, jitter=1e-12)
+    with pytest.raises(DataError, match="NaN or infinite"):
+        fuse(prior, broken, np.zeros((n, 2)), jitter=0.0)
+    with pytest.raises(DataError, match="NaN or infinite"):
+        fuse(prior, prior, np.full((n, 2), bad), jitter=0.0)
