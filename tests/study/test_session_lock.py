@@ -13,6 +13,8 @@ import sys
 import time
 from pathlib import Path
 
+import pytest
+
 from teachingbot_cli.record.manifest import check_files, load_manifest
 from tests.conftest import FIXTURE_DATA
 
@@ -50,19 +52,18 @@ def _wait_for_holder(lock: Path, pid: int, proc) -> dict:
     raise AssertionError(f"the first runner never took the lock: {proc.communicate()}")
 
 
-def test_a_second_runner_is_refused_and_the_first_completes(tmp_path, tiny_protocol_path):
+def test_a_second_runner_is_refused_and_the_first_completes(tb, tmp_path, tiny_protocol_path):
     out, go = tmp_path / "runs", tmp_path / "go"
     folder = out / "tiny" / PARTICIPANT.stem
     first = _first_runner(tiny_protocol_path, out, go)
     try:
         holder = _wait_for_holder(folder / "session.lock", first.pid, first)
         assert holder["host"] == socket.gethostname()
-        second = subprocess.run(
-            [sys.executable, "-m", "teachingbot_cli", "session", "run", "--protocol",
-             str(tiny_protocol_path), "--participant", str(PARTICIPANT), "--out", str(out),
-             "--resume"], cwd=ROOT, env=_env(), capture_output=True, text=True, timeout=300)
+        # the second runner: `tb session run` in this process, on the same session
+        second = tb("session", "run", "--protocol", str(tiny_protocol_path), "--participant",
+                    str(PARTICIPANT), "--out", str(out), "--resume")
         lines = [ln for ln in second.stderr.splitlines() if ln.strip()]
-        assert second.returncode == 6, second.stderr
+        assert second.exit_code == 6, second.stderr
         assert len(lines) == 1 and lines[0].startswith("error:"), second.stderr
         assert f"pid {first.pid}" in lines[0] and socket.gethostname() in lines[0], lines[0]
     finally:
@@ -81,19 +82,23 @@ def test_the_lock_of_a_killed_runner_is_taken_over_and_logged(tmp_path, tiny_pro
     from teachingbot_cli.study.runner import plan_jobs, run_session
     from tests.study.factories import PLAN_ONLY
 
-    out, go = tmp_path / "runs", tmp_path / "go"
+    out = tmp_path / "runs"
     folder = out / "tiny" / PARTICIPANT.stem
-    first = _first_runner(tiny_protocol_path, out, go)
-    _wait_for_holder(folder / "session.lock", first.pid, first)
-    first.send_signal(signal.SIGKILL)
-    first.wait()
+    code = ("import sys, time\n"
+            "from teachingbot_cli.study.lock import SessionLock\n"
+            "SessionLock(sys.argv[1]).acquire()\n"
+            "print('locked', flush=True)\n"
+            "time.sleep(120)\n")
+    holder = subprocess.Popen([sys.executable, "-c", code, str(folder)], cwd=ROOT, env=_env(),
+                              stdout=subprocess.PIPE, text=True)
+    assert holder.stdout.readline().strip() == "locked"
+    holder.send_signal(signal.SIGKILL)  # dies holding the lock: the OS releases it
+    holder.wait()
     job = plan_jobs(tiny_protocol_path, [PARTICIPANT], out, resume=True, robot="sim",
                     capture=None, factory=PLAN_ONLY)[0]
-    try:
+    with pytest.raises(SessionAborted):  # the plan-only operator stops before the first writing
         run_session(job)
-    except SessionAborted:
-        pass
     events = [e for e in load_manifest(folder).operator_events if e.kind == "lock_taken_over"]
-    assert len(events) == 1 and events[0].data["pid"] == first.pid, events
+    assert len(events) == 1 and events[0].data["pid"] == holder.pid, events
     assert "no longer running" in events[0].reason
     assert json.loads((folder / "session.lock").read_text())["pid"] == os.getpid()
