@@ -25,6 +25,16 @@ def entry(session: Path, pred) -> dict:
     return next(w for w in manifest(session)["writings"] if pred(w))
 
 
+def data_end(raw: bytes) -> int:
+    """Where an MCAP file's data section ends (its summary starts), from the footer record:
+    opcode, length, summary_start (u64), summary_offset_start (u64), CRC, then the magic."""
+    import struct
+
+    footer = raw[-8 - 29:-8]
+    assert footer[0] == 0x02, "not an MCAP footer"
+    return struct.unpack_from("<Q", footer, 9)[0]
+
+
 def cell(results, participant: str, char: str):
     c = results.cells
     return c[(c["participant"] == participant) & (c["char"] == char)].iloc[0]
@@ -37,7 +47,7 @@ def damaged(study_copy):
     p01, p23 = study_copy / "tiny" / "P0-1", study_copy / "tiny" / "P2-3"
     cut = entry(p01, lambda w: w["key"].endswith("/evaluation/2"))
     raw = (p01 / cut["file"]).read_bytes()
-    (p01 / cut["file"]).write_bytes(raw[: len(raw) // 2])
+    (p01 / cut["file"]).write_bytes(raw[: data_end(raw) // 2])  # half of the recorded data
     guided = entry(p23, lambda w: "/teaching/" in w["key"] and "ticks" in w["summary"])
     raw = bytearray((p23 / guided["file"]).read_bytes())
     mid = len(raw) // 2
