@@ -73,6 +73,31 @@ def test_session_records_every_writing_and_reads_back(tb, tmp_path, tiny_protoco
                     errors = schemas.validation_errors(schema.name, json.loads(message.data))
                     assert not errors, (w["file"], channel.topic, errors[:1])
             assert topics.WRITING in seen
+    _duration_has_one_meaning(folder, manifest)
+
+
+def _duration_has_one_meaning(folder, manifest):
+    """``duration_s`` is the recording's length wherever it appears (the /writing message, the
+    manifest); the writing's own measured time — what the study takes as Δt_c, and what a
+    resumed session reads back — is ``writing_s``."""
+    from teachingbot_cli.record.reader import read_writing
+
+    guided = 0
+    for w in manifest["writings"]:
+        message = read_writing(folder / w["file"]).writing
+        s = w["summary"]
+        assert s["duration_s"] == message["duration_s"], w["key"]
+        assert s["duration_s"] == pytest.approx(
+            (message["end_time"]["sec"] - message["start_time"]["sec"])
+            + (message["end_time"]["nsec"] - message["start_time"]["nsec"]) * 1e-9, abs=1e-6)
+        if s.get("usable"):
+            assert s["writing_s"] > 0, w["key"]
+        if "ticks" in s and s["usable"]:  # guided: the pen-down time, not the recording's
+            guided += 1
+            pen_down = message["extra"]["timing"]["pen_down_s"]
+            assert abs(s["writing_s"] - pen_down) < 0.01, (s["writing_s"], pen_down)
+            assert s["writing_s"] < s["duration_s"]
+    assert guided
 
 
 def test_plan_is_balanced_and_printed(tb, participants_dir):
@@ -169,31 +194,3 @@ def test_sigkill_then_resume_gives_the_same_writings(tmp_path, tiny_protocol_pat
     got = _digests(folder)
     assert list(got) == list(want)  # same writings, same order, none missing or doubled
     assert got == want  # byte-identical files
-
-
-def test_duration_has_one_meaning(tb, tmp_path, tiny_protocol_path, participants_dir):
-    """``duration_s`` is the recording's length wherever it appears (the /writing message, the
-    manifest); the writing's own measured time — what the study takes as Δt_c, and what a
-    resumed session reads back — is ``writing_s``."""
-    from teachingbot_cli.record.reader import read_writing
-
-    res = _run(tb, tiny_protocol_path, tmp_path, participants_dir / "P0-1.toml")
-    assert res.exit_code == 0, res.stderr
-    folder = tmp_path / "tiny" / "P0-1"
-    manifest = json.loads((folder / "manifest.json").read_text(encoding="utf-8"))
-    guided = 0
-    for w in manifest["writings"]:
-        message = read_writing(folder / w["file"]).writing
-        s = w["summary"]
-        assert s["duration_s"] == message["duration_s"], w["key"]
-        assert s["duration_s"] == pytest.approx(
-            (message["end_time"]["sec"] - message["start_time"]["sec"])
-            + (message["end_time"]["nsec"] - message["start_time"]["nsec"]) * 1e-9, abs=1e-6)
-        if s.get("usable"):
-            assert s["writing_s"] > 0, w["key"]
-        if "ticks" in s and s["usable"]:  # guided: the pen-down time, not the recording's
-            guided += 1
-            pen_down = message["extra"]["timing"]["pen_down_s"]
-            assert abs(s["writing_s"] - pen_down) < 0.01, (s["writing_s"], pen_down)
-            assert s["writing_s"] < s["duration_s"]
-    assert guided
