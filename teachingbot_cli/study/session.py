@@ -162,7 +162,8 @@ class Session:
                                 "restore the file or start a new session")
             if manifest.plan.extra.get("assignment") != assignment.to_json():
                 raise DataError(f"{path}: the recorded plan differs from this run's plan "
-                                "(different participant set or seed); resume it as it started")
+                                "(the participant's slot or seed, or the protocol's characters, "
+                                "changed); resume it with the files it started with")
             for stale in sorted(self.folder.glob("*.partial")):  # kept, never overwritten
                 stale.rename(_unused(stale.with_name(stale.name + ".interrupted")))
             if manifest.source_snapshot:
