@@ -63,7 +63,8 @@ def register(root: typer.Typer) -> None:
     @app.command("plan")
     def plan_cmd(
         protocol: Annotated[str, typer.Option(help="protocol file or name")] = "paper",
-        participant: Annotated[list[Path] | None, typer.Option(help="participant file")] = None,
+        participant: Annotated[list[Path] | None, typer.Option(
+            help="participant file (repeatable)", metavar="FILE")] = None,
         participants: Annotated[Path | None, typer.Option(help="folder of participant files")] = None,
         json_out: Annotated[bool, typer.Option("--json", help="print JSON")] = False,
     ) -> None:
@@ -141,7 +142,8 @@ def register(root: typer.Typer) -> None:
     @app.command("run")
     def run_cmd(
         protocol: Annotated[str, typer.Option(help="protocol file or name")] = "paper",
-        participant: Annotated[list[Path] | None, typer.Option(help="participant file (repeatable)")] = None,
+        participant: Annotated[list[Path] | None, typer.Option(
+            help="participant file (repeatable)", metavar="FILE")] = None,
         participants: Annotated[Path | None, typer.Option(help="folder of participant files")] = None,
         out: Annotated[Path, typer.Option(help="output folder (sessions go to OUT/<protocol>/<id>)")] = Path("runs"),
         jobs: Annotated[int, typer.Option(min=1, help="sessions run in parallel processes")] = 1,
