@@ -63,12 +63,12 @@ def describe_os_error(err: OSError, path: object = None, then: str = "") -> str:
 
     where = err.filename if err.filename is not None else path
     name = errno_mod.errorcode.get(err.errno or -1, "")
-    what, todo = _OS_ADVICE.get(name, ((err.strerror or str(err)).rstrip(".").lower(), ""))
+    what, remedy = _OS_ADVICE.get(name, ((err.strerror or str(err)).rstrip(".").lower(), ""))
     text = f"{where}: {what}" if where is not None else what
     if err.filename2 is not None:
         text += f" (→ {err.filename2})"
-    if todo:
-        text += f"; {todo}"
+    if remedy:
+        text += f"; {remedy}"
     if then:
         text += f"; {then}"
     return text
