@@ -301,8 +301,20 @@ class _Scan:
             gaps = np.flatnonzero(dt > 1.5 * step) if step > 0 else np.array([], int)
             if len(gaps):
                 missing = int(np.sum(np.rint(dt[gaps] / step) - 1))
-                self.problem(f"{topics.CONTROL}: {len(gaps)} gap(s) in the samples, about "
-                             f"{missing} tick(s) missing (first after t = {t[gaps[0]]:.3f} s)")
+                # a real arm's clock may skip a tick (a state the client never saw); the
+                # writer records how many, and those gaps are the robot's, not lost samples
+                if missing != self._skipped_by_robot():
+                    self.problem(f"{topics.CONTROL}: {len(gaps)} gap(s) in the samples, about "
+                                 f"{missing} tick(s) missing (first after t = "
+                                 f"{t[gaps[0]]:.3f} s)")
+
+    def _skipped_by_robot(self) -> int:
+        """Ticks the robot's clock skipped during the writing, as its writer recorded them
+        (``robot_loop`` metadata of a writing on a real arm; 0 in simulation)."""
+        try:
+            return int(self.out.metadata.get("robot_loop", {}).get("skipped_ticks", "0"))
+        except ValueError:
+            return 0
 
 
 #: A chunk claiming to decompress to more than this is taken as damaged (the writer's chunks

@@ -170,3 +170,23 @@ def test_renaming_a_partial_does_not_make_it_finished(tmp_path):
     rec.abandon("test")
     d = read_writing(tmp_path / "b.mcap")
     assert not d.finished and d.writing is None
+
+
+@pytest.mark.parametrize("recorded_skips, finished", [(2, True), (0, False), (1, False)])
+def test_ticks_the_robot_skipped_are_not_lost_samples(tmp_path, recorded_skips, finished):
+    """A real arm's clock may skip ticks (the writing's samples follow it, 2 ms apart there);
+    the writer records how many in ``robot_loop``. Gaps that add up to that are complete data;
+    any other gap is still reported as missing samples."""
+    meta = WritingMeta("p", "一", "rgw", "teaching", 0, "k", "paper", "d")
+    s = make_samples(400, np.random.default_rng(3), optional=False)
+    keep = np.ones(400, bool)
+    keep[[100, 250]] = False  # two states the client never saw
+    s = {k: v[keep] for k, v in s.items()}
+    with WritingRecorder(tmp_path / "a.mcap", meta) as rec:
+        rec.samples(s.pop("t"), s)
+        rec.metadata("robot_loop", {"ticks": "398", "skipped_ticks": str(recorded_skips)})
+        rec.close("completed")
+    d = read_writing(tmp_path / "a.mcap")
+    assert d.finished is finished, d.problems
+    if not finished:
+        assert any("2 tick(s) missing" in p for p in d.problems)
