@@ -146,7 +146,14 @@ class Lab(Section):
         return self.model_copy(update={"workspace": ws})
 
     def check_against(self, protocol) -> None:
-        """The arm's collision reflex must sit above the protocol's own stops."""
+        """The arm's collision reflex must sit above the protocol's own stops, and the
+        protocol's control loop must run at the arm's own rate (the FCI's 1 kHz)."""
+        from teachingbot_cli.robot.franka import DT
+
+        period = protocol.control.period_s
+        if abs(period - DT) > 1e-12:
+            raise ConfigError(f"control.period_s = {period:g}: the FR3 ticks every {DT:g} s "
+                              f"(lab {self.lab.name}); make them equal")
         f_stop = protocol.safety.force_max_n
         if min(self.franka.collision_force_n[:3]) < 1.5 * f_stop:
             raise ConfigError(

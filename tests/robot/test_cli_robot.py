@@ -93,3 +93,23 @@ def test_franka_without_lab_is_a_one_line_error(tb, tmp_path):
     res = tb("session", "run", "--protocol", "quick", "--participant", "participants/P0-1.toml",
              "--robot", "kuka:1", "--out", str(tmp_path))
     assert_one_line_error(res, "franka:HOST")
+
+
+def test_a_protocol_period_the_arm_cannot_tick_is_refused_before_connecting(tb, tmp_path):
+    """A protocol whose simulation steps at 2 ms is valid for --robot sim, but the FR3 ticks
+    at 1 kHz: a session on the arm is refused at once, naming the key (nothing connects)."""
+    from teachingbot_cli.paths import PROJECT_ROOT as ROOT
+
+    proto = tmp_path / "slow.toml"
+    proto.write_text(f'extends = "{ROOT / "protocols" / "quick.toml"}"\n'
+                     '[protocol]\nname = "slow"\n[control]\nperiod_s = 0.002\n'
+                     '[trajectory]\nsample_period_s = 0.002\n[scene]\ntimestep_s = 0.002\n')
+    lab = tmp_path / "lab.toml"
+    lab.write_text((ROOT / "labs" / "example-fr3.toml").read_text()
+                   + "\n[workspace]\norigin_m = [0.6, 0.0, 0.1]\nx_axis = [0.0, 1.0, 0.0]\n"
+                     "y_axis = [-1.0, 0.0, 0.0]\nresidual_m = 0.0\ntilt_deg = 0.0\n"
+                     'source = "nominal"\n')
+    res = tb("session", "run", "--protocol", str(proto), "--participant",
+             "participants/P0-1.toml", "--robot", "franka:127.0.0.9", "--lab", str(lab),
+             "--out", str(tmp_path / "runs"))
+    assert_one_line_error(res, "period_s")
