@@ -36,7 +36,10 @@ from __future__ import annotations
 import contextlib
 import gc
 import time
+from collections.abc import Callable
+from contextvars import ContextVar
 from dataclasses import dataclass, field
+from typing import Protocol
 
 import numpy as np
 from numba import njit
@@ -698,6 +701,26 @@ class LoopArrays:
         self.progress[:] = 0.0
 
 
+class LoopWatch(Protocol):
+    """Something outside the loop that follows it as it runs (the live view, ``live.stream``).
+
+    Before tick 0 it is handed the loop's :class:`LoopArrays` (the log is NaN until a tick
+    writes its row, the time first; ``progress[1]`` is set once the loop has ended), the
+    simulation's truth rows (``None`` on a real robot) and the reference; a loop that runs in
+    the robot's own process takes ``external(...)`` as ``ExternalLoop.run_loop``'s ``watch``.
+    It reads them from a thread of its own: nothing is added to a tick.
+    """
+
+    def watch(self, dt: float, arrays: LoopArrays, truth: np.ndarray | None,
+              ref: np.ndarray) -> None: ...
+
+    def external(self, dt: float, ref: np.ndarray) -> Callable[[LoopArrays], bool]: ...
+
+
+LOOP_WATCH: ContextVar[LoopWatch | None] = ContextVar("teachingbot_loop_watch", default=None)
+"""The loop's watcher in this thread, if any (set by ``teachingbot_cli.live``)."""
+
+
 def loop_length(settings: ControlSettings, robot: Robot, n_ticks: int) -> int:
     """Rows the loop may need: the reference's ticks, a whole stop ramp and hold, two more."""
     dt = robot.dt
@@ -707,7 +730,11 @@ def loop_length(settings: ControlSettings, robot: Robot, n_ticks: int) -> int:
 
 def _run(robot: Robot, ref: np.ndarray, n_ticks: int, hand: Hand | None, settings: ControlSettings,
          transparent: bool, time_ticks: bool, arrays: LoopArrays | None = None) -> GuidedWriting:
+    watcher = LOOP_WATCH.get()
     if isinstance(robot, ExternalLoop):  # the loop runs in the robot's own process
+        if watcher is not None:
+            return robot.run_loop(ref, n_ticks, settings, transparent,
+                                  watch=watcher.external(robot.dt, ref))
         return robot.run_loop(ref, n_ticks, settings, transparent)
     dt = robot.dt
     p = settings.parameters(robot, np.zeros(N_JOINTS), transparent)  # posture: at tick 0
@@ -717,6 +744,8 @@ def _run(robot: Robot, ref: np.ndarray, n_ticks: int, hand: Hand | None, setting
     log, events, mem, progress = arrays.log, arrays.events, arrays.mem, arrays.progress
     truth_src = getattr(robot, "truth", None)
     truth = np.zeros((n_max, 7)) if truth_src is not None else None
+    if watcher is not None:  # the live view: reads the arrays from its thread, never in a tick
+        watcher.watch(dt, arrays, truth, ref)
     timing = np.zeros(n_max) if time_ticks else None
     tau = np.zeros(N_JOINTS)
     w = np.zeros(W_SIZE)

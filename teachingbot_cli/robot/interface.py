@@ -181,6 +181,9 @@ class ExternalLoop(Protocol):
     """Optional: a robot whose 1 kHz loop runs in a process of its own (the FR3 through
     libfranka, whose calls block without timeouts: only a watchdog outside that process can
     end a loop that stopped answering). ``run_loop`` takes what ``control.controller._run``
-    takes and returns its ``GuidedWriting``; nothing of the loop happens in the caller."""
+    takes and returns its ``GuidedWriting``; nothing of the loop happens in the caller.
+    ``watch(arrays)``, if given, is called every few ms with the loop's live ``LoopArrays``
+    (read only); when it returns true the loop is asked to end."""
 
-    def run_loop(self, ref: np.ndarray, n_ticks: int, settings, transparent: bool): ...
+    def run_loop(self, ref: np.ndarray, n_ticks: int, settings, transparent: bool,
+                 watch=None): ...
