@@ -23,11 +23,12 @@ Usage::
 from __future__ import annotations
 
 import base64
+import contextlib
 import json
 import os
 import platform
 import time
-from collections.abc import Iterable, Mapping, Sequence
+from collections.abc import Callable, Iterable, Mapping, Sequence
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
 from typing import Any
@@ -160,6 +161,9 @@ class WritingRecorder:
         self._n_samples = 0
         self._scene: dict[str, dict[str, Any]] = {}
         self.closed = False
+        #: Called as ``tap(topic, schema name, payload, log_time)`` after each JSON message is
+        #: written (a live view); whatever it raises is dropped, the file never depends on it.
+        self.tap: Callable[[str, str, bytes, int], None] | None = None
         self._writer.add_metadata("teachingbot.writing", _meta_strings(meta, self.start_ns))
         self._writer.add_metadata("teachingbot.software", {
             "teachingbot": __version__, "python": platform.python_version(),
@@ -233,6 +237,9 @@ class WritingRecorder:
         self._writer.add_message(cid, ns, data, ns, seq)
         self._sequence[topic] = seq + 1
         self._latest_t = max(self._latest_t, float(t))
+        if self.tap is not None:
+            with contextlib.suppress(Exception):
+                self.tap(topic, schema_name, data, ns)
 
     def _ensure_open(self) -> None:
         if self.closed:
