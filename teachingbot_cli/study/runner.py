@@ -60,8 +60,9 @@ def resolve_factory(spec: str) -> Callable[..., Any]:
         raise TBError(f"participant factory {spec!r} cannot be loaded ({e})") from None
 
 
-def run_session(job: SessionJob, progress=None):
-    """Run one session (in this process); returns its :class:`~.session.SessionResult`."""
+def run_session(job: SessionJob, progress=None, observer=None):
+    """Run one session (in this process); returns its :class:`~.session.SessionResult`.
+    ``observer`` follows it (a :class:`~.session.SessionObserver`, e.g. the live view)."""
     from teachingbot_cli.study.session import Session, session_folder
 
     protocol = load_protocol(job.protocol_path)
@@ -72,7 +73,8 @@ def run_session(job: SessionJob, progress=None):
     folder = session_folder(Path(job.out), protocol, participant)
     session = Session(protocol, participant, folder, parts.source, slot=job.slot,
                       hand=parts.hand, robot_factory=parts.robot_factory,
-                      operator=parts.operator, resume=job.resume, progress=progress)
+                      operator=parts.operator, resume=job.resume, progress=progress,
+                      observer=observer)
     return session.run()
 
 
@@ -117,12 +119,17 @@ def _worker(job: SessionJob) -> Any:
 
 
 def run_study(jobs_list: Sequence[SessionJob], jobs: int = 1,
-              progress: Callable[[dict[str, Any]], None] | None = None) -> list[Any]:
-    """Run the sessions; ``progress`` receives the sessions' events (from every process)."""
+              progress: Callable[[dict[str, Any]], None] | None = None,
+              observer=None) -> list[Any]:
+    """Run the sessions; ``progress`` receives the sessions' events (from every process).
+    An ``observer`` follows the sessions in this process, one after the other (so not with
+    ``jobs > 1``)."""
     progress = progress or (lambda _e: None)
+    if observer is not None and jobs > 1:
+        raise TBError("a live view follows one session at a time: use --jobs 1")
     one_blas_thread()  # in this process, and inherited by spawned workers
     if jobs <= 1 or len(jobs_list) <= 1:
-        return [run_session(job, progress) for job in jobs_list]
+        return [run_session(job, progress, observer) for job in jobs_list]
     import multiprocessing as mp
     import queue as queue_mod
     from concurrent.futures import ProcessPoolExecutor

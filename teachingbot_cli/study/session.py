@@ -21,8 +21,10 @@ passes the :class:`~teachingbot_cli.robot.interface.Hand` (simulation only) to t
 
 from __future__ import annotations
 
+import contextlib
 import json
 import time
+import typing
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -50,6 +52,16 @@ the files do not depend on when the simulation ran (resumed runs are byte-identi
 SIM_SLOT_NS = 100 * 10**9
 
 Progress = Callable[[dict[str, Any]], None]
+
+
+class SessionObserver(typing.Protocol):
+    """Follows a session from outside the teaching system (the live view, ``live``): it gets the
+    progress events and each writing's recorder as it opens, to tap what the file gets. What it
+    raises is dropped: an observer never costs a writing."""
+
+    def progress(self, event: dict[str, Any]) -> None: ...
+
+    def writing(self, recorder: Any) -> None: ...
 
 
 @dataclass
@@ -101,6 +113,7 @@ class Session:
         progress: Progress | None = None,
         char_source=None,
         simulated_clock: bool | None = None,
+        observer: SessionObserver | None = None,
     ):
         self.protocol = protocol
         self.participant = participant
@@ -111,6 +124,9 @@ class Session:
         self.operator = operator or AutoOperator()
         self.resume = resume
         self.progress = progress or (lambda _e: None)
+        self.observer = observer
+        if observer is not None:
+            self.progress = _and_tell(self.progress, observer)
         self.char_source = char_source
         self.slot = slot
         self.simulated_clock = (participant.kind == "simulated") if simulated_clock is None \
@@ -244,7 +260,10 @@ class Session:
         total = len(assignment.schedule) * writings_per_character(self.protocol)
         self.progress({"kind": "start", "participant": self.participant.id, "total": total,
                        "done": self._n_recorded_before,
-                       "characters": [c for c, _ in assignment.schedule]})
+                       "characters": [c for c, _ in assignment.schedule],
+                       "methods": dict(assignment.schedule),
+                       "repetitions": self.protocol.study.repetitions,
+                       "iterations": self.protocol.study.iterations})
         try:
             for index, (char, method_name) in enumerate(assignment.schedule):
                 self.progress({"kind": "character", "participant": self.participant.id,
@@ -482,7 +501,13 @@ class Session:
         )
         start_ns = SIM_EPOCH_NS + index * SIM_SLOT_NS if self.simulated_clock else None
         self._writing_path = path
-        return WritingRecorder(path, meta, start_ns=start_ns), path
+        return self._observed(WritingRecorder(path, meta, start_ns=start_ns)), path
+
+    def _observed(self, rec):
+        if self.observer is not None:
+            with contextlib.suppress(Exception):
+                self.observer.writing(rec)
+        return rec
 
     def _skipped(self, rec, path, key, action: Action) -> WritingOutcome:
         with rec:
@@ -537,7 +562,7 @@ class Session:
         meta = WritingMeta(participant=self.participant.id, char="", method="", phase="questionnaire",
                            trial=0, key="questionnaire", protocol_name=self.protocol.protocol.name,
                            protocol_digest=self.protocol.digest())
-        with WritingRecorder(path, meta) as rec:
+        with self._observed(WritingRecorder(path, meta)) as rec:
             rec.questionnaire(answers, scale=cfg.scale, anchors=cfg.anchors, t=0.0)
         self._commit("questionnaire", path, "completed", {"answers": answers})
         return answers
@@ -560,6 +585,15 @@ def _unused(path: Path) -> Path:
         n += 1
         candidate = path.with_name(f"{path.name}-{n}")
     return candidate
+
+
+def _and_tell(progress: Progress, observer: SessionObserver) -> Progress:
+    def both(event: dict[str, Any]) -> None:
+        progress(event)
+        with contextlib.suppress(Exception):
+            observer.progress(event)
+
+    return both
 
 
 def _recordable(wp: Waypoints) -> Waypoints:
