@@ -1,0 +1,244 @@
+"""A Foxglove WebSocket server carrying a session's topics, with the schemas of its files.
+
+The server is the ``foxglove-sdk`` package's (a Rust server on its own threads). Each topic
+becomes a channel the first time a message is published on it, with the schema record its
+files have (``record.schemas``: the same JSON Schema bytes, the control sample's protobuf
+``FileDescriptorSet``), so Foxglove decodes live and recorded data alike.
+
+The SDK keeps a bounded queue per client and drops a slow client's oldest messages (a client
+whose control queue overflows is disconnected); publishing never waits for a client.
+
+A client that subscribes while a writing is under way would miss what was sent before, so
+the server keeps the current writing's messages and sends them again on subscription:
+
+- *state* topics (waypoint sets, plan, stiffness, the writing's image, ``/writing``, progress,
+  workspace): the latest message, to every new subscriber;
+- *scene* topics (``/scene/waypoints``, ``/scene/pen``): every update of the writing (entities
+  replace each other by id, so a repeat is harmless), to every new subscriber;
+- *trail* topics (``/log``, ``/events``, ``/control/safety``, ``/control/state``): the writing's
+  messages, only to the first subscriber of the channel (a later one would see repeats).
+
+Foxglove's listener callbacks only queue a note; the resending happens on the server's own
+worker thread, never on the SDK's.
+"""
+
+from __future__ import annotations
+
+import queue
+import threading
+import time
+from collections import deque
+from typing import Any
+
+from teachingbot_cli.errors import TBError
+from teachingbot_cli.live import progress as live_progress
+from teachingbot_cli.live import scene
+from teachingbot_cli.record import samples as sample_codec
+from teachingbot_cli.record import schemas, topics
+
+LOCAL_HOST = "127.0.0.1"
+DEFAULT_PORT = 8765
+DEFAULT_BACKLOG = 4096  #: messages queued per client before its oldest are dropped
+KEEP_MAX = 2_000  #: messages of one topic kept for late subscribers (the newest)
+
+STATE, SCENE, TRAIL = "state", "scene", "trail"
+_TRAIL_TOPICS = {topics.LOG, topics.EVENTS, topics.SAFETY, topics.CONTROL}
+_SCENE_TOPICS = {topics.SCENE, scene.PEN}
+_SESSION_TOPICS = {scene.WORKSPACE, live_progress.PROGRESS}  # kept across writings
+_LIVE_SCHEMAS = {live_progress.SESSION_PROGRESS: live_progress.schema_bytes}
+
+
+def sdk():
+    """The ``foxglove`` package, or a one-line error saying how to install it."""
+    try:
+        import foxglove
+        import foxglove.websocket  # noqa: F401
+    except ImportError:
+        raise TBError("the live view needs the foxglove-sdk package: "
+                      "pip install 'teachingbot[live]'") from None
+    return foxglove
+
+
+def keep_kind(topic: str) -> str:
+    """How a topic's messages are kept for late subscribers (see the module docstring)."""
+    if topic in _TRAIL_TOPICS:
+        return TRAIL
+    if topic in _SCENE_TOPICS:
+        return SCENE
+    return STATE
+
+
+def schema_record(schema_name: str) -> tuple[str, str, bytes]:
+    """(message encoding, schema encoding, schema data) of ``schema_name``, as in the files."""
+    if schema_name == schemas.CONTROL_SAMPLE:
+        return "protobuf", "protobuf", sample_codec.file_descriptor_set()
+    if schema_name in _LIVE_SCHEMAS:
+        return "json", "jsonschema", _LIVE_SCHEMAS[schema_name]()
+    return "json", "jsonschema", schemas.schema_bytes(schema_name)
+
+
+class LiveServer:
+    """The WebSocket server: ``publish`` messages, ``stop`` when done.
+
+    ``port=0`` lets the system choose a free port (see :attr:`port`). Binding to anything but
+    ``127.0.0.1`` makes the session visible to the network: do it only when asked.
+    """
+
+    def __init__(self, host: str = LOCAL_HOST, port: int = DEFAULT_PORT, *,
+                 name: str = "TeachingBot", backlog: int = DEFAULT_BACKLOG):
+        foxglove = sdk()
+        from foxglove.websocket import ServerListener
+
+        self._fg = foxglove
+        self._context = foxglove.Context()
+        self._lock = threading.RLock()
+        self._channels: dict[str, Any] = {}
+        self._topic_of: dict[int, str] = {}
+        self._kept: dict[str, deque[tuple[bytes, int]]] = {}
+        self._subscribed: set[tuple[int, int]] = set()
+        self._notes: queue.SimpleQueue = queue.SimpleQueue()
+        self._any_subscriber = threading.Event()
+        self.sent: dict[str, int] = {}
+        self.latest_ns = 0
+        notes = self._notes
+
+        class _Listener(ServerListener):
+            def on_subscribe(self, client, channel) -> None:
+                notes.put(("subscribe", client.id, channel.id))
+
+            def on_unsubscribe(self, client, channel) -> None:
+                notes.put(("unsubscribe", client.id, channel.id))
+
+        try:
+            self._server = foxglove.start_server(
+                name=name, host=host, port=int(port), context=self._context,
+                server_listener=_Listener(), message_backlog_size=int(backlog))
+        except Exception as e:  # the SDK raises its own error type for a port in use
+            raise TBError(f"live view: cannot listen on {host}:{port} ({e}); choose another "
+                          "port") from None
+        self.host = host
+        self.port = int(self._server.port)
+        self._worker = threading.Thread(target=self._serve_notes, name="tb-live-server",
+                                        daemon=True)
+        self._worker.start()
+
+    @property
+    def url(self) -> str:
+        return f"ws://{self.host}:{self.port}"
+
+    # -- channels and messages --------------------------------------------------------------
+    def channel(self, topic: str, schema_name: str):
+        """The channel of ``topic`` (advertised to clients when first made)."""
+        with self._lock:
+            ch = self._channels.get(topic)
+            if ch is None:
+                encoding, schema_encoding, data = schema_record(schema_name)
+                ch = self._fg.Channel(
+                    topic, message_encoding=encoding, context=self._context,
+                    schema=self._fg.Schema(name=schema_name, encoding=schema_encoding, data=data),
+                    metadata={"teachingbot.schema": schema_name})
+                self._channels[topic] = ch
+                self._topic_of[ch.id()] = topic
+            elif ch.schema_name() != schema_name:
+                raise ValueError(f"{topic}: published as {schema_name}, its channel carries "
+                                 f"{ch.schema_name()}")
+            return ch
+
+    def publish(self, topic: str, schema_name: str, payload: bytes, log_ns: int) -> None:
+        """Send one message (as its file would hold it) to every subscribed client."""
+        with self._lock:
+            ch = self.channel(topic, schema_name)
+            kept = self._kept.get(topic)
+            if kept is None:
+                kept = self._kept[topic] = deque(maxlen=1 if keep_kind(topic) == STATE
+                                                 else KEEP_MAX)
+            kept.append((payload, log_ns))
+            ch.log(payload, log_time=int(log_ns))
+            self.sent[topic] = self.sent.get(topic, 0) + 1
+            self.latest_ns = max(self.latest_ns, int(log_ns))
+
+    def publish_json(self, topic: str, schema_name: str, message: Any, log_ns: int) -> None:
+        self.publish(topic, schema_name, json_bytes(message), log_ns)
+
+    def begin_writing(self, ns: int) -> None:
+        """A new writing starts: forget what was kept of the last one and clear the scenes
+        (entities of the last writing's plan would otherwise stay in the 3D panel)."""
+        with self._lock:
+            for topic in list(self._kept):
+                if topic not in _SESSION_TOPICS:
+                    del self._kept[topic]
+            for topic in _SCENE_TOPICS:
+                ch = self._channels.get(topic)
+                if ch is not None:
+                    ch.log(json_bytes(scene.update(delete_all_at=ns)), log_time=int(ns))
+                    self.sent[topic] = self.sent.get(topic, 0) + 1
+
+    def new_session(self) -> None:
+        """Another participant's session starts: clients drop what they hold (in simulation
+        its clock starts over)."""
+        with self._lock:
+            self._kept.clear()
+            self.latest_ns = 0
+            self._server.clear_session()
+
+    # -- subscribers ------------------------------------------------------------------------
+    @property
+    def subscriptions(self) -> int:
+        """Client subscriptions at the moment (summed over channels)."""
+        return len(self._subscribed)
+
+    def wait_for_subscriber(self, timeout: float | None = None) -> bool:
+        """Block until some client has subscribed to some channel (True) or ``timeout``."""
+        return self._any_subscriber.wait(timeout)
+
+    def _serve_notes(self) -> None:
+        while True:
+            note = self._notes.get()
+            if note is None:
+                return
+            kind, client, cid = note
+            try:
+                if kind == "subscribe":
+                    self._on_subscribe(client, cid)
+                else:
+                    self._subscribed.discard((client, cid))
+            except Exception:  # a client that left meanwhile: nothing to resend to
+                pass
+
+    def _on_subscribe(self, client: int, cid: int) -> None:
+        with self._lock:
+            first = not any(c == cid for _, c in self._subscribed)
+            self._subscribed.add((client, cid))
+            self._any_subscriber.set()
+            topic = self._topic_of.get(cid)
+            if topic is None or (keep_kind(topic) == TRAIL and not first):
+                return
+            ch = self._channels[topic]
+            for payload, ns in list(self._kept.get(topic, ())):
+                ch.log(payload, log_time=int(ns))
+
+    def stop(self, linger_s: float = 0.5) -> None:
+        """Close the server (clients are disconnected); safe to call twice. With subscribers,
+        first wait ``linger_s`` so that what is queued for them is sent (the SDK drops a
+        client's queue when it stops)."""
+        with self._lock:
+            if self._server is None:
+                return
+            server, self._server = self._server, None
+        if self._subscribed and linger_s > 0:
+            time.sleep(linger_s)
+        self._notes.put(None)
+        try:
+            server.stop()
+        finally:
+            for ch in self._channels.values():
+                ch.close()
+            self._worker.join(timeout=5)
+
+
+def json_bytes(message: Any) -> bytes:
+    """A JSON message as the recorder writes one (``record.writer``)."""
+    import json
+
+    return json.dumps(message, ensure_ascii=False, allow_nan=False,
+                      separators=(",", ":")).encode()
