@@ -30,6 +30,7 @@ COMMAND_MODULES = (
     "participants",
     "session",
     "analyze",
+    "view",
     "bench",
 )
 

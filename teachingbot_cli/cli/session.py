@@ -55,6 +55,10 @@ class _ProgressView:
             self.errors.append(f"{pid}: {e['message']}")
 
 
+def _say(line: str) -> None:
+    err_console.print(line, soft_wrap=True, highlight=False)
+
+
 def register(root: typer.Typer) -> None:
     app = typer.Typer(help="Plan and run study sessions (paper Algorithm 1).",
                       no_args_is_help=True)
@@ -155,8 +159,17 @@ def register(root: typer.Typer) -> None:
         capture: Annotated[str | None, typer.Option(
             help="override the protocol's capture: simulated, prompt, folder:DIR, robot-path")] = None,
         json_out: Annotated[bool, typer.Option("--json", help="print the summary as JSON")] = False,
+        live: Annotated[bool, typer.Option(
+            help="show the session in Foxglove as it runs (a WebSocket server on this machine)")] = False,
+        live_port: Annotated[int | None, typer.Option(
+            min=0, max=65535, help="port of the live view (default 8765, 0: any free one); implies --live")] = None,
+        live_host: Annotated[str | None, typer.Option(
+            help="address the live view listens on (default 127.0.0.1: this machine only); implies --live")] = None,
+        live_rate: Annotated[float, typer.Option(
+            min=1.0, max=1000.0, help="live control samples per second of robot time")] = 50.0,
     ) -> None:
         """Run sessions: pre-test, teaching and evaluation of every character, recorded to MCAP."""
+        import contextlib
         import time
 
         from rich.progress import (
@@ -175,11 +188,17 @@ def register(root: typer.Typer) -> None:
         robot_factory(load_protocol(protocol), robot, str(lab) if lab else None)  # checks only
         jobs_list = plan_jobs(protocol, paths, out, resume=resume, robot=robot,
                               capture=capture, factory=FACTORY, lab=str(lab) if lab else None)
+        live_view = None
+        if live or live_port is not None or live_host is not None:
+            from teachingbot_cli.live.view import open_live
+
+            live_view = open_live(live_host, live_port, live_rate, jobs, _say)
         t0 = time.monotonic()
-        with Progress(TextColumn("{task.description:<28}"), BarColumn(), MofNCompleteColumn(),
-                      TimeElapsedColumn(), console=err_console, transient=True) as progress:
+        with live_view or contextlib.nullcontext(), \
+                Progress(TextColumn("{task.description:<28}"), BarColumn(), MofNCompleteColumn(),
+                         TimeElapsedColumn(), console=err_console, transient=True) as progress:
             view = _ProgressView(progress)
-            results = run_study(jobs_list, jobs, view)
+            results = run_study(jobs_list, jobs, view, observer=live_view)
         wall = time.monotonic() - t0
         rows = [{"participant": r.participant, "status": r.status, "writings": r.writings,
                  "resumed_from": r.resumed, "seconds": round(r.seconds, 2),
