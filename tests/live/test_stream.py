@@ -1,0 +1,107 @@
+"""The loop watcher: a watched loop computes exactly what an unwatched one does, and what it
+streams are the recorded samples of every 20th tick."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from teachingbot_cli.control.controller import (
+    LOOP_WATCH,
+    ControlSettings,
+    run_guided_writing,
+    run_transparent_writing,
+)
+from teachingbot_cli.live.server import json_bytes
+from teachingbot_cli.live.stream import ControlStream, decimation
+from teachingbot_cli.record import samples
+from teachingbot_cli.robot import evaluate as ev
+from teachingbot_cli.robot.mujoco_sim import MujocoRobot
+from tests.control.test_controller import PushingHand
+from tests.control.test_fused_step import assert_identical
+
+START_NS = 946_684_800 * 10**9 + 7 * 10**9
+
+
+class Published:
+    """Stands in for the server: keeps what is published."""
+
+    def __init__(self) -> None:
+        self.messages: list[tuple[str, str, bytes, int]] = []
+
+    def publish(self, topic, schema, payload, ns) -> None:
+        self.messages.append((topic, schema, payload, ns))
+
+    def publish_json(self, topic, schema, message, ns) -> None:
+        self.publish(topic, schema, json_bytes(message), ns)
+
+    def topic(self, name):
+        return [(p, ns) for t, _, p, ns in self.messages if t == name]
+
+
+@pytest.fixture(scope="module")
+def robot(paper_protocol):
+    return MujocoRobot(paper_protocol.scene, paper_protocol.robot)
+
+
+@pytest.fixture(scope="module")
+def reference(paper_protocol, char_source):
+    from teachingbot_cli.characters.page import Page
+
+    page = Page.from_config(paper_protocol.page, paper_protocol.characters.image_size)
+    strokes = ev.medians_in_metres(char_source.get("十"), page)
+    start = np.r_[strokes[0][0], paper_protocol.trajectory.pen_up_height_m]
+    return ev.fixed_stiffness_reference(paper_protocol, strokes, 800.0, 1.5, start)
+
+
+def watched(stream, fn):
+    token = LOOP_WATCH.set(stream)
+    try:
+        return fn()
+    finally:
+        LOOP_WATCH.reset(token)
+
+
+def test_a_watched_loop_is_unchanged_and_streams_the_recorded_rows(paper_protocol, robot,
+                                                                   reference):
+    settings = ControlSettings.from_protocol(paper_protocol)
+    robot.reset_to_tip(reference.x[0])
+    plain = run_guided_writing(robot, reference, PushingHand(), settings=settings)
+    out = Published()
+    stream = ControlStream(out, rate_hz=50, wake_hz=500)  # wakes often: publishes mid-loop too
+    stream.writing(START_NS, guided=True)
+    robot.reset_to_tip(reference.x[0])
+    seen = watched(stream, lambda: run_guided_writing(robot, reference, PushingHand(),
+                                                      settings=settings))
+    stream.stop()
+    assert_identical(plain, seen)
+
+    fields = samples.from_guided_writing(seen, reference.stroke)
+    every = samples.encode_rows(fields)[::20]
+    ns = START_NS + np.rint(seen.t[::20] * 1e9).astype(np.int64)
+    got = out.topic("/control/state")
+    assert [p for p, _ in got] == [r.tobytes() for r in every]
+    assert [n for _, n in got] == ns.tolist()
+    assert stream.published == len(every) and stream.skipped == 0
+    pens = out.topic("/scene/pen")
+    assert pens and pens[-1][1] == ns[-1]  # the pen ends where the last sample is
+
+
+def test_an_unguided_loop_streams_no_stroke(paper_protocol, robot, reference):
+    settings = ControlSettings.from_protocol(paper_protocol)
+    out = Published()
+    stream = ControlStream(out)
+    stream.writing(START_NS, guided=False)
+    robot.reset_to_tip(reference.x[0])
+    g = watched(stream, lambda: run_transparent_writing(robot, 0.3, None, settings=settings))
+    stream.stop()
+    decoded = samples.decode([p for p, _ in out.topic("/control/state")])
+    assert len(decoded["t"]) == len(g.t[::20]) and np.all(decoded["stroke"] == -1)
+    np.testing.assert_array_equal(decoded["x"], g.x[::20])
+
+
+def test_decimation_is_in_robot_time():
+    assert decimation(0.001, 50) == 20
+    assert decimation(0.001, 2000) == 1
+    with pytest.raises(ValueError):
+        decimation(0.001, 0)
