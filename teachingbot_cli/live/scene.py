@@ -35,6 +35,7 @@ _TIP_UP = {"r": 0.95, "g": 0.6, "b": 0.1, "a": 1.0}
 _WORKSPACE = {"r": 0.4, "g": 0.4, "b": 0.4, "a": 1.0}
 _CHAR_BOX = {"r": 0.3, "g": 0.6, "b": 0.9, "a": 0.8}
 TIP_DIAMETER_M = 0.006
+INK_EVERY = 5  #: of the published samples, every 5th draws the path (10 per second at 50 Hz)
 
 
 def stamp(ns: int) -> dict[str, int]:
@@ -96,12 +97,18 @@ def pen(x: np.ndarray, contact: np.ndarray | None, ns: int, batch: int,
         previous: np.ndarray | None) -> dict[str, Any]:
     """The pen tip at the last of ``x`` ((n, 3) metres, n ≥ 1) and the path through ``x``
     (continuing from ``previous``, the last point of the batch before) as entity
-    ``ink/<batch>``; dark where the pen touches the paper (``contact``; unknown: all dark)."""
-    pts = np.asarray(x, dtype=float)
-    down = np.ones(len(pts), bool) if contact is None else np.asarray(contact, bool)
+    ``ink/<batch>``: every ``INK_EVERY``-th point and the last, in line strips dark where the
+    pen touches the paper (``contact``; unknown: all dark) and light where it does not."""
+    n = len(x)
+    keep = list(range(0, n, INK_EVERY))
+    if keep[-1] != n - 1:
+        keep.append(n - 1)
+    pts = np.asarray(x, dtype=float)[keep]
+    down = np.ones(len(keep), bool) if contact is None else np.asarray(contact, bool)[keep]
     if previous is not None:
-        pts = np.vstack([previous[None, :3], pts])
+        pts = np.concatenate([np.asarray(previous, dtype=float)[None, :3], pts])
         down = np.concatenate([down[:1], down])
+    pts = np.round(pts, 5)  # 10 µm: far below what a screen shows, and shorter text
     tip = pts[-1]
     sphere = {"pose": {"position": {"x": float(tip[0]), "y": float(tip[1]), "z": float(tip[2])},
                        "orientation": _IDENTITY_Q},
@@ -109,7 +116,10 @@ def pen(x: np.ndarray, contact: np.ndarray | None, ns: int, batch: int,
               "color": _TIP_DOWN if down[-1] else _TIP_UP}
     entities = [entity("pen", ns, spheres=[sphere])]
     if len(pts) > 1:
-        colors = [_PEN_DOWN if d else _PEN_UP for d in down.tolist()]
-        entities.append(entity(f"ink/{batch}", ns,
-                               lines=[line(pts, _PEN_DOWN, colors=colors, thickness=3.0)]))
+        # one strip per run of equal contact, each sharing its first point with the run before
+        cuts = np.flatnonzero(np.diff(down.astype(np.int8))) + 1
+        starts, ends = np.r_[0, cuts - 1], np.r_[cuts, len(pts)]
+        strips = [line(pts[a:b], _PEN_DOWN if down[b - 1] else _PEN_UP, thickness=3.0)
+                  for a, b in zip(starts.tolist(), ends.tolist(), strict=True) if b - a > 1]
+        entities.append(entity(f"ink/{batch}", ns, lines=strips))
     return update(entities)

@@ -28,6 +28,7 @@ import queue
 import threading
 import time
 from collections import deque
+from collections.abc import Sequence
 from typing import Any
 
 from teachingbot_cli.errors import TBError
@@ -93,6 +94,7 @@ class LiveServer:
         self._context = foxglove.Context()
         self._lock = threading.RLock()
         self._channels: dict[str, Any] = {}
+        self._schema_of: dict[str, str] = {}
         self._topic_of: dict[int, str] = {}
         self._kept: dict[str, deque[tuple[bytes, int]]] = {}
         self._subscribed: set[tuple[int, int]] = set()
@@ -138,24 +140,33 @@ class LiveServer:
                     schema=self._fg.Schema(name=schema_name, encoding=schema_encoding, data=data),
                     metadata={"teachingbot.schema": schema_name})
                 self._channels[topic] = ch
+                self._schema_of[topic] = schema_name
                 self._topic_of[ch.id()] = topic
-            elif ch.schema_name() != schema_name:
+            elif self._schema_of[topic] != schema_name:
                 raise ValueError(f"{topic}: published as {schema_name}, its channel carries "
-                                 f"{ch.schema_name()}")
+                                 f"{self._schema_of[topic]}")
             return ch
 
     def publish(self, topic: str, schema_name: str, payload: bytes, log_ns: int) -> None:
         """Send one message (as its file would hold it) to every subscribed client."""
+        self.publish_many(topic, schema_name, (payload,), (log_ns,))
+
+    def publish_many(self, topic: str, schema_name: str, payloads: Sequence[bytes],
+                     log_ns: Sequence[int]) -> None:
+        """Send messages of one topic, in order (one lock and one lookup for all)."""
         with self._lock:
             ch = self.channel(topic, schema_name)
             kept = self._kept.get(topic)
             if kept is None:
                 kept = self._kept[topic] = deque(maxlen=1 if keep_kind(topic) == STATE
                                                  else KEEP_MAX)
-            kept.append((payload, log_ns))
-            ch.log(payload, log_time=int(log_ns))
-            self.sent[topic] = self.sent.get(topic, 0) + 1
-            self.latest_ns = max(self.latest_ns, int(log_ns))
+            log = ch.base.log  # foxglove.Channel.log without its per-call type checks
+            for payload, ns in zip(payloads, log_ns, strict=True):
+                log(payload, ns)
+            kept.extend(zip(payloads, log_ns, strict=True))
+            self.sent[topic] = self.sent.get(topic, 0) + len(payloads)
+            if len(payloads):
+                self.latest_ns = max(self.latest_ns, int(max(log_ns)))
 
     def publish_json(self, topic: str, schema_name: str, message: Any, log_ns: int) -> None:
         self.publish(topic, schema_name, json_bytes(message), log_ns)

@@ -20,6 +20,7 @@ wake): the live view drops samples, the recording never does.
 from __future__ import annotations
 
 import threading
+import time
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -32,6 +33,7 @@ from teachingbot_cli.record import schemas, topics
 DEFAULT_RATE_HZ = 50.0
 WAKE_HZ = 30.0
 MAX_BATCH = 2_000  #: samples published per wake at most (the newest ones)
+PEN_HZ = 10.0  #: pen updates per second of wall time at most
 
 
 def decimation(dt: float, rate_hz: float) -> int:
@@ -59,29 +61,67 @@ def fields_from_log(rows: np.ndarray, truth: np.ndarray | None,
     return out
 
 
-def publish_samples(server, fields: dict[str, np.ndarray], start_ns: int) -> int:
+class SampleEncoder:
+    """``record.samples.encode_rows`` for many small batches of one field set: the layout and
+    the field prefixes are worked out once (from a one-row message encode_rows makes), each
+    batch only fills in the values — the same bytes (the tests compare them with the files)."""
+
+    def __init__(self, fields: dict[str, np.ndarray]):
+        one = {k: np.asarray(v)[:1] for k, v in fields.items()}
+        self.layout = sample_codec.layout_for(list(one))
+        self.dtype = self.layout.dtype
+        self.template = sample_codec.encode_rows(one).view(self.dtype)
+
+    def matches(self, fields: dict[str, np.ndarray]) -> bool:
+        return set(fields) == set(self.layout.names)
+
+    def rows(self, fields: dict[str, np.ndarray]) -> np.ndarray:
+        n = len(fields["t"])
+        rec = np.repeat(self.template, n)
+        for f in self.layout.fields:
+            rec[f.name] = fields[f.name]
+        return rec.view(np.uint8).reshape(n, self.dtype.itemsize)
+
+
+def publish_samples(server, fields: dict[str, np.ndarray], start_ns: int,
+                    encoder: SampleEncoder | None = None) -> int:
     """Publish per-tick arrays as ControlSample messages at ``start_ns + t``; returns how many."""
-    rows = sample_codec.encode_rows(fields)
+    rows = encoder.rows(fields) if encoder is not None else sample_codec.encode_rows(fields)
     ns = start_ns + np.rint(np.asarray(fields["t"], dtype=float) * 1e9).astype(np.int64)
-    for row, t_ns in zip(rows, ns.tolist(), strict=True):
-        server.publish(topics.CONTROL, schemas.CONTROL_SAMPLE, row.tobytes(), t_ns)
+    raw, size = rows.tobytes(), rows.shape[1]
+    server.publish_many(topics.CONTROL, schemas.CONTROL_SAMPLE,
+                        [raw[i:i + size] for i in range(0, len(raw), size)], ns.tolist())
     return len(rows)
 
 
 @dataclass
 class PenTrail:
-    """The pen of one writing on ``/scene/pen``: each update adds an ``ink/<n>`` entity."""
+    """The pen of one writing on ``/scene/pen``: each update moves the tip and adds an
+    ``ink/<n>`` entity with the path since the last. Updates are sent at most ``PEN_HZ`` times a
+    second of wall time (the samples in between are kept for the next), so that the pen costs
+    the same however fast the loop runs."""
 
     batch: int = 0
     previous: np.ndarray | None = None
+    pending: list = field(default_factory=list)
+    sent_at: float = float("-inf")
 
-    def update(self, server, x: np.ndarray, contact: np.ndarray | None, ns: int) -> None:
-        if len(x) == 0:
+    def update(self, server, x: np.ndarray, contact: np.ndarray | None, ns: int, *,
+               final: bool = False) -> None:
+        if len(x):
+            self.pending.append((x, contact, ns))
+        now = time.monotonic()
+        if not self.pending or (not final and now - self.sent_at < 1.0 / PEN_HZ):
             return
-        msg = scene.pen(x, contact, ns, self.batch, self.previous)
-        server.publish_json(scene.PEN, "foxglove.SceneUpdate", msg, ns)
+        xs = np.concatenate([p[0] for p in self.pending])
+        cs = None if self.pending[0][1] is None else np.concatenate([p[1] for p in self.pending])
+        ns = self.pending[-1][2]
+        self.pending.clear()
+        server.publish_json(scene.PEN, "foxglove.SceneUpdate",
+                            scene.pen(xs, cs, ns, self.batch, self.previous), ns)
         self.batch += 1
-        self.previous = np.asarray(x[-1], dtype=float)
+        self.previous = np.asarray(xs[-1], dtype=float)
+        self.sent_at = now
 
 
 @dataclass
@@ -96,6 +136,7 @@ class _Run:
     done: list[int] = field(default_factory=lambda: [0])
     next: int = 0
     pen: PenTrail = field(default_factory=PenTrail)
+    encoder: SampleEncoder | None = None
 
 
 class ControlStream:
@@ -114,6 +155,7 @@ class ControlStream:
         self._guided = True
         self.published = 0
         self.skipped = 0
+        self.thread_cpu_s = 0.0  #: CPU time the publishing thread spent (the benchmark's figure)
         self._stop = threading.Event()
         self._thread = threading.Thread(target=self._serve, name="tb-live-control", daemon=True)
         self._thread.start()
@@ -140,28 +182,34 @@ class ControlStream:
     # -- the publishing thread --------------------------------------------------------------
     def _serve(self) -> None:
         while not self._stop.wait(self._period):
+            t0 = time.thread_time()
             try:
                 self._drain()
             except Exception:  # the view must never stop on its own: try again next wake
                 pass
+            self.thread_cpu_s += time.thread_time() - t0
 
     def flush(self) -> None:
-        """Publish what every loop watched so far has finished (between writings)."""
-        self._drain()
+        """Publish what every loop watched so far has finished (between writings: the loops
+        have ended)."""
+        self._drain(final=True)
 
-    def _drain(self) -> None:
+    def _drain(self, final: bool = False) -> None:
         with self._publishing:
             with self._lock:
                 runs = list(self._runs)
             for i, run in enumerate(runs):
-                self._publish(run)
-                if i < len(runs) - 1:  # a newer loop started: this one has ended
+                ended = final or i < len(runs) - 1  # a newer loop started: this one has ended
+                self._publish(run, ended)
+                if i < len(runs) - 1:
                     with self._lock:
                         self._runs.remove(run)
 
-    def _publish(self, run: _Run) -> None:
+    def _publish(self, run: _Run, ended: bool = False) -> None:
         n = run.done[0]
         if n <= run.next:
+            if ended:
+                run.pen.update(self.server, np.zeros((0, 3)), None, 0, final=True)
             return
         first = -(-run.next // run.step) * run.step
         idx = np.arange(first, n, run.step)
@@ -177,9 +225,11 @@ class ControlStream:
             stroke[inside] = run.stroke[idx[inside]]
         truth = run.truth[idx] if run.truth is not None else None
         fields = fields_from_log(run.log[idx], truth, stroke)
-        self.published += publish_samples(self.server, fields, run.start_ns)
+        if run.encoder is None or not run.encoder.matches(fields):
+            run.encoder = SampleEncoder(fields)
+        self.published += publish_samples(self.server, fields, run.start_ns, run.encoder)
         last_ns = run.start_ns + int(round(float(fields["t"][-1]) * 1e9))
-        run.pen.update(self.server, fields["x"], fields.get("pen_contact"), last_ns)
+        run.pen.update(self.server, fields["x"], fields.get("pen_contact"), last_ns, final=ended)
 
     def stop(self) -> None:
         """Stop the thread after publishing what is finished."""

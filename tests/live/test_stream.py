@@ -32,6 +32,10 @@ class Published:
     def publish(self, topic, schema, payload, ns) -> None:
         self.messages.append((topic, schema, payload, ns))
 
+    def publish_many(self, topic, schema, payloads, times) -> None:
+        for payload, ns in zip(payloads, times, strict=True):
+            self.publish(topic, schema, payload, ns)
+
     def publish_json(self, topic, schema, message, ns) -> None:
         self.publish(topic, schema, json_bytes(message), ns)
 
