@@ -28,7 +28,7 @@ from teachingbot_cli.errors import DataError, TBError
 from teachingbot_cli.live import progress as live_progress
 from teachingbot_cli.live import scene
 from teachingbot_cli.live.server import json_bytes
-from teachingbot_cli.live.stream import DEFAULT_RATE_HZ, WAKE_HZ, decimation
+from teachingbot_cli.live.stream import DEFAULT_RATE_HZ, PEN_HZ, decimation
 from teachingbot_cli.record import samples as sample_codec
 from teachingbot_cli.record import schemas, topics
 
@@ -152,7 +152,7 @@ class Replay:
             clock = self._play(server, items, clock, speed, stop)
             out.writings += 1
             out.messages += len(items)
-            if not stop.wait(gap_s / speed if w is not self.entries[-1] else 0):
+            if not stop.wait(gap_s if w is not self.entries[-1] else 0):
                 clock = time.monotonic()
         return out
 
@@ -191,9 +191,9 @@ def _messages(data, start_ns: int, rate_hz: float) -> Iterator[Item]:
     ns = s["log_time"][idx]
     for i, (row, n) in enumerate(zip(rows, ns.tolist(), strict=True)):
         yield int(n), i, topics.CONTROL, schemas.CONTROL_SAMPLE, row.tobytes()
-    # the pen as the live stream moves it: one update per 1/WAKE_HZ s of the writing
+    # the pen as the live stream moves it on the robot: one update per 1/PEN_HZ s
     x, contact = fields["x"], fields.get("pen_contact")
-    batch = np.floor(np.asarray(fields["t"]) * WAKE_HZ).astype(np.int64)
+    batch = np.floor(np.asarray(fields["t"]) * PEN_HZ).astype(np.int64)
     cuts = np.flatnonzero(np.diff(batch)) + 1
     previous = None
     for j, (a, b) in enumerate(zip(np.r_[0, cuts], np.r_[cuts, len(idx)], strict=True)):

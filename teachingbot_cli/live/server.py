@@ -24,6 +24,7 @@ worker thread, never on the SDK's.
 
 from __future__ import annotations
 
+import json
 import queue
 import threading
 import time
@@ -249,7 +250,5 @@ class LiveServer:
 
 def json_bytes(message: Any) -> bytes:
     """A JSON message as the recorder writes one (``record.writer``)."""
-    import json
-
     return json.dumps(message, ensure_ascii=False, allow_nan=False,
                       separators=(",", ":")).encode()

@@ -4,6 +4,7 @@ watching, and without), shared by the tests of this folder."""
 from __future__ import annotations
 
 import asyncio
+import json
 import os
 import re
 import subprocess
@@ -116,18 +117,30 @@ def live_run(tmp_path_factory, mini_protocol_path) -> LiveRun:
     url = live.url()
     state = {}
 
-    def first_sample(received) -> bool:  # in a guided writing: the loop is running now
-        if received.by_topic().get(topics.CONTROL) and received.by_topic()[topics.CONTROL].count:
-            state["running"] = live.proc.poll() is None
-            return True
-        return False
+    def mid_writing(received) -> bool:
+        """A control sample of a guided writing whose /writing (sent at its close) has not come:
+        the loop or the recording of that writing is under way."""
+        by_topic = received.by_topic()
+        control, progress = by_topic.get(topics.CONTROL), by_topic.get("/session/progress")
+        if not (control and control.count and progress and progress.messages):
+            return False
+        now = json.loads(progress.messages[-1][1])
+        closed = {json.loads(p)["key"] for _, p in by_topic[topics.WRITING].messages} \
+            if topics.WRITING in by_topic else set()
+        if now["state"] != "writing" or not now["current"]["guided"] \
+                or now["current"]["key"] in closed:
+            return False
+        state["running"] = live.proc.poll() is None
+        state["progress"] = now
+        return True
 
     async def both():
         return await asyncio.gather(client.watch(url, seconds=600),
-                                    client.watch(url, seconds=600, abort_when=first_sample))
+                                    client.watch(url, seconds=600, abort_when=mid_writing))
 
     watcher, vanished = asyncio.run(both())
     assert live.wait() == 0, live.stderr
     assert plain.wait() == 0, plain.stderr
     return LiveRun(out / "live" / "mini" / "P2-1", out / "plain" / "mini" / "P2-1", watcher,
-                   vanished, state.get("running", False), live.stderr)
+                   vanished, state.get("running", False), live.stderr,
+                   {"progress_when_vanished": state.get("progress")})

@@ -115,7 +115,10 @@ def test_live_only_topics_fit_their_schemas(live_run: LiveRun):
 
 def test_a_vanished_client_changes_nothing_recorded(live_run: LiveRun):
     assert live_run.vanished.closed_by == "aborted"
-    assert live_run.running_when_vanished  # it left while a guided writing was under way
+    assert live_run.running_when_vanished
+    where = live_run.extra["progress_when_vanished"]  # it left in the middle of a guided writing
+    assert where["state"] == "writing" and where["current"]["guided"], where
+    assert live_run.vanished.by_topic()["/control/state"].count > 0
     live, plain = live_run.live_folder, live_run.plain_folder
     names = sorted(p.name for p in live.glob("*.mcap"))
     assert names == sorted(p.name for p in plain.glob("*.mcap")) and len(names) == 15
