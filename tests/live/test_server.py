@@ -95,6 +95,8 @@ def test_a_stalled_client_does_not_hold_up_the_others():
 def test_a_port_in_use_is_a_one_line_error(server, tb, tmp_path):
     with pytest.raises(TBError, match="cannot listen"):
         LiveServer(port=server.port)
+    with pytest.raises(TBError, match="cannot listen on 256.0.0.1"):
+        LiveServer("256.0.0.1", 0)
     res = tb("session", "run", "--protocol", "quick", "--participant", "participants/P0-1.toml",
              "--out", str(tmp_path), "--live-port", str(server.port))
     assert_one_line_error(res, "cannot listen", str(server.port))
