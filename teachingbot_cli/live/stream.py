@@ -31,7 +31,7 @@ from teachingbot_cli.record import samples as sample_codec
 from teachingbot_cli.record import schemas, topics
 
 DEFAULT_RATE_HZ = 50.0
-WAKE_HZ = 30.0
+WAKE_HZ = 20.0
 MAX_BATCH = 2_000  #: samples published per wake at most (the newest ones)
 PEN_HZ = 10.0  #: pen updates per second of wall time at most
 
