@@ -97,20 +97,24 @@ class LiveServer:
         self._channels: dict[str, Any] = {}
         self._schema_of: dict[str, str] = {}
         self._topic_of: dict[int, str] = {}
-        self._kept: dict[str, deque[tuple[bytes, int]]] = {}
+        self._kept: dict[str, deque[tuple[int, bytes, int]]] = {}  # (number, payload, time)
+        self._published: dict[str, int] = {}  # messages sent per topic, ever
         self._subscribed: set[tuple[int, int]] = set()
         self._notes: queue.SimpleQueue = queue.SimpleQueue()
         self._any_subscriber = threading.Event()
         self.sent: dict[str, int] = {}
         self.latest_ns = 0
-        notes = self._notes
+        notes, published, topic_of = self._notes, self._published, self._topic_of
 
         class _Listener(ServerListener):
+            # The SDK calls this once the subscription is in place: what was published up to
+            # now is what the client missed (read without the lock: one dict lookup)
             def on_subscribe(self, client, channel) -> None:
-                notes.put(("subscribe", client.id, channel.id))
+                notes.put(("subscribe", client.id, channel.id,
+                           published.get(topic_of.get(channel.id, ""), 0)))
 
             def on_unsubscribe(self, client, channel) -> None:
-                notes.put(("unsubscribe", client.id, channel.id))
+                notes.put(("unsubscribe", client.id, channel.id, 0))
 
         try:
             self._server = foxglove.start_server(
@@ -162,9 +166,11 @@ class LiveServer:
                 kept = self._kept[topic] = deque(maxlen=1 if keep_kind(topic) == STATE
                                                  else KEEP_MAX)
             log = ch.base.log  # foxglove.Channel.log without its per-call type checks
+            first = self._published.get(topic, 0)
             for payload, ns in zip(payloads, log_ns, strict=True):
                 log(payload, ns)
-            kept.extend(zip(payloads, log_ns, strict=True))
+            kept.extend(zip(range(first, first + len(payloads)), payloads, log_ns, strict=True))
+            self._published[topic] = first + len(payloads)
             self.sent[topic] = self.sent.get(topic, 0) + len(payloads)
             if len(payloads):
                 self.latest_ns = max(self.latest_ns, int(max(log_ns)))
@@ -208,16 +214,16 @@ class LiveServer:
             note = self._notes.get()
             if note is None:
                 return
-            kind, client, cid = note
+            kind, client, cid, missed = note
             try:
                 if kind == "subscribe":
-                    self._on_subscribe(client, cid)
+                    self._on_subscribe(client, cid, missed)
                 else:
                     self._subscribed.discard((client, cid))
             except Exception:  # a client that left meanwhile: nothing to resend to
                 pass
 
-    def _on_subscribe(self, client: int, cid: int) -> None:
+    def _on_subscribe(self, client: int, cid: int, missed: int) -> None:
         with self._lock:
             first = not any(c == cid for _, c in self._subscribed)
             self._subscribed.add((client, cid))
@@ -226,8 +232,9 @@ class LiveServer:
             if topic is None or (keep_kind(topic) == TRAIL and not first):
                 return
             ch = self._channels[topic]
-            for payload, ns in list(self._kept.get(topic, ())):
-                ch.log(payload, log_time=int(ns))
+            for number, payload, ns in list(self._kept.get(topic, ())):
+                if number < missed:  # sent before the client subscribed
+                    ch.log(payload, log_time=int(ns))
 
     def stop(self, linger_s: float = 0.5) -> None:
         """Close the server (clients are disconnected); safe to call twice. With subscribers,

@@ -6,7 +6,9 @@ each one — nothing else happens in the loop for the viewer. :class:`ControlStr
 watcher: a thread wakes ``wake_hz`` times a second, reads the rows finished since it last looked
 and publishes every ``1/rate_hz`` s *of the robot's time* as a ``teachingbot.ControlSample``
 (the file's schema; the bytes of a row are those the file holds for the same tick), then moves
-the pen tip on ``/scene/pen``.
+the pen tip on ``/scene/pen``. A safety rule that acts, or a stop, is announced on ``/log`` at
+the next wake (name ``teachingbot.live``; the writing's file gets the full account, with counts
+and worst values, when the loop ends — and so does the live view).
 
 What "live" means: on the real robot the loop runs at the robot's 1 kHz, so the screen gets
 ``rate_hz`` samples per second of wall time, at most ``1/wake_hz`` s late. In simulation the loop
@@ -26,6 +28,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from teachingbot_cli.control import controller as ctl
+from teachingbot_cli.control import safety as sf
 from teachingbot_cli.live import scene
 from teachingbot_cli.record import samples as sample_codec
 from teachingbot_cli.record import schemas, topics
@@ -34,6 +37,7 @@ DEFAULT_RATE_HZ = 50.0
 WAKE_HZ = 20.0
 MAX_BATCH = 2_000  #: samples published per wake at most (the newest ones)
 PEN_HZ = 10.0  #: pen updates per second of wall time at most
+LIVE_LOG_NAME = "teachingbot.live"  #: /log lines the live view adds (the files' are teachingbot)
 
 
 def decimation(dt: float, rate_hz: float) -> int:
@@ -133,6 +137,10 @@ class _Run:
     stroke: np.ndarray | None  #: the reference's stroke per tick (guided), else None: −1
     start_ns: int
     step: int
+    dt: float = 0.001
+    events: np.ndarray | None = None
+    mem: np.ndarray | None = None
+    announced: set = field(default_factory=set)
     done: list[int] = field(default_factory=lambda: [0])
     next: int = 0
     pen: PenTrail = field(default_factory=PenTrail)
@@ -168,11 +176,12 @@ class ControlStream:
         self._start_ns, self._guided = int(start_ns), bool(guided)
 
     # -- the loop's side (controller.LoopWatch) ---------------------------------------------
-    def watch(self, dt: float, log: np.ndarray, truth: np.ndarray | None,
-              ref: np.ndarray) -> list[int]:
+    def watch(self, dt: float, log: np.ndarray, truth: np.ndarray | None, ref: np.ndarray,
+              events: np.ndarray | None = None, mem: np.ndarray | None = None) -> list[int]:
         try:
             stroke = ref[:, ctl.R_STROKE].astype(np.int32) if self._guided else None
-            run = _Run(log, truth, stroke, self._start_ns, decimation(dt, self.rate_hz))
+            run = _Run(log, truth, stroke, self._start_ns, decimation(dt, self.rate_hz),
+                       float(dt), events, mem)
         except Exception:  # whatever goes wrong here, the loop runs unwatched
             return [0]
         with self._lock:
@@ -206,6 +215,7 @@ class ControlStream:
                         self._runs.remove(run)
 
     def _publish(self, run: _Run, ended: bool = False) -> None:
+        self._announce(run)
         n = run.done[0]
         if n <= run.next:
             if ended:
@@ -230,6 +240,29 @@ class ControlStream:
         self.published += publish_samples(self.server, fields, run.start_ns, run.encoder)
         last_ns = run.start_ns + int(round(float(fields["t"][-1]) * 1e9))
         run.pen.update(self.server, fields["x"], fields.get("pen_contact"), last_ns, final=ended)
+
+    def _announce(self, run: _Run) -> None:
+        """A /log line for each safety rule that started acting, and for a stop."""
+        acted = []
+        if run.mem is not None and run.mem[ctl.M_STOP_RULE] >= 0 and "stop" not in run.announced:
+            run.announced.add("stop")
+            acted.append((int(run.mem[ctl.M_STOP_RULE]), int(run.mem[ctl.M_STOP_TICK]), True))
+            run.announced.add(acted[-1][0])  # the rule that stopped is said once, as the stop
+        if run.events is not None:
+            for code in np.flatnonzero(run.events[:, sf.EV_COUNT] > 0).tolist():
+                if code not in run.announced:
+                    acted.append((code, int(run.events[code, sf.EV_FIRST]), False))
+        for code, tick, stop in acted:
+            run.announced.add(code)
+            name, kind, _ = sf.RULES.get(code, (f"rule {code}", "", ""))
+            t = max(tick, 0) * run.dt
+            ns = run.start_ns + int(round(t * 1e9))
+            text = (f"safety stop: {name} at t = {t:.3f} s" if stop
+                    else f"safety {name} ({kind}) from t = {t:.3f} s")
+            self.server.publish_json(topics.LOG, "foxglove.Log", {
+                "timestamp": scene.stamp(ns), "level": schemas.LOG_LEVELS["ERROR" if stop
+                                                                          else "WARNING"],
+                "message": text, "name": LIVE_LOG_NAME, "file": "", "line": 0}, ns)
 
     def stop(self) -> None:
         """Stop the thread after publishing what is finished."""

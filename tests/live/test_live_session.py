@@ -63,6 +63,7 @@ def test_live_messages_are_the_recorded_ones(live_run: LiveRun):
     from teachingbot_cli.record import samples
 
     files = file_messages(live_run.live_folder)
+    live_lines = []
     for topic, ch in live_run.watcher.by_topic().items():
         if topic in LIVE_ONLY:
             continue
@@ -71,8 +72,15 @@ def test_live_messages_are_the_recorded_ones(live_run: LiveRun):
         for log_time, payload in ch.messages:
             if recorded is not None:  # a control sample: the file's message of that tick
                 assert recorded.get(log_time) == payload, (topic, log_time)
+            elif topic == "/log" and json.loads(payload)["name"] == "teachingbot.live":
+                live_lines.append(json.loads(payload))  # a safety rule, said as it acted
             else:
                 assert payload in payloads or clearing(payload), (topic, payload[:80])
+    # every rule the files record acting was said live, before the writing's record of it
+    rules = {json.loads(p)["rule"] for _, p in files.get("/control/safety", {"messages": []})
+             ["messages"]}
+    assert {m["message"].split()[1] if not m["message"].startswith("safety stop")
+            else m["message"].split()[2] for m in live_lines} == rules
     # decimated to 50 per second of robot time, the files keep every tick
     ch = live_run.watcher.by_topic()["/control/state"]
     t = samples.decode([p for _, p in ch.messages])["t"]

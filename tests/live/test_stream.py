@@ -109,3 +109,32 @@ def test_decimation_is_in_robot_time():
     assert decimation(0.001, 2000) == 1
     with pytest.raises(ValueError):
         decimation(0.001, 0)
+
+
+def test_safety_rules_are_announced_as_they_act(paper_protocol, robot, char_source):
+    import json
+
+    from teachingbot_cli.characters.page import Page
+    from tests.control.test_safety import BrokenHand
+
+    settings = ControlSettings.from_protocol(paper_protocol)
+    page = Page.from_config(paper_protocol.page, paper_protocol.characters.image_size)
+    strokes = ev.medians_in_metres(char_source.get("十"), page)
+    start = np.r_[strokes[0][0], paper_protocol.trajectory.pen_up_height_m]
+    stiff = ev.fixed_stiffness_reference(paper_protocol, strokes, 5000.0, 1.0, start)
+    out = Published()
+    stream = ControlStream(out)
+    stream.writing(START_NS, guided=True)
+    robot.reset_to_tip(stiff.x[0])
+    hand = BrokenHand([0.0, 2.0, 0.0], 0.1, 1.0)  # raises at 0.3 s: a hand fault stops
+    g = watched(stream, lambda: run_guided_writing(robot, stiff, hand, settings=settings))
+    stream.stop()
+    assert g.stop_reason == "hand_fault"
+    lines = [json.loads(p) for p, _ in out.topic("/log")]
+    assert lines and all(m["name"] == "teachingbot.live" for m in lines)
+    said = {m["message"].split(" at t")[0].split(" from t")[0]: m for m in lines}
+    assert said["safety stiffness_clamp (limit)"]["level"] == 3  # WARNING; 5000 N/m > K_max
+    stop = said["safety stop: hand_fault"]
+    assert stop["level"] == 4  # ERROR
+    assert f"t = {g.stop.t:.3f} s" in stop["message"]
+    assert len(lines) == len({e.rule for e in g.events})  # each rule once
