@@ -1,9 +1,10 @@
 """The 1 kHz loop on the screen: its log rows, decimated, published from a thread of their own.
 
 The controller hands a :class:`~teachingbot_cli.control.controller.LoopWatch` its
-preallocated log before the first tick and stores the number of finished ticks in a list after
-each one — nothing else happens in the loop for the viewer. :class:`ControlStream` is that
-watcher: a thread wakes ``wake_hz`` times a second, reads the rows finished since it last looked
+preallocated ``LoopArrays`` before the first tick (a loop in the robot's own process, through
+``run_loop``'s ``watch``, in shared memory); nothing happens in a tick for the viewer.
+:class:`ControlStream` is that watcher: a thread wakes ``wake_hz`` times a second, finds the rows
+finished since it last looked (the log is NaN until a tick writes its row, the time first)
 and publishes every ``1/rate_hz`` s *of the robot's time* as a ``teachingbot.ControlSample``
 (the file's schema; the bytes of a row are those the file holds for the same tick), then moves
 the pen tip on ``/scene/pen``. A safety rule that acts, or a stop, is announced on ``/log`` at
@@ -23,7 +24,9 @@ from __future__ import annotations
 
 import threading
 import time
+from collections.abc import Callable
 from dataclasses import dataclass, field
+from typing import Any
 
 import numpy as np
 
@@ -130,21 +133,34 @@ class PenTrail:
 
 @dataclass
 class _Run:
-    """One run of the loop being watched."""
+    """One run of the loop being watched: its ``controller.LoopArrays`` and what was sent."""
 
-    log: np.ndarray
+    arrays: Any
     truth: np.ndarray | None
-    stroke: np.ndarray | None  #: the reference's stroke per tick (guided), else None: −1
+    stroke: np.ndarray | None  #: the reference's stroke per reference tick (guided), else −1
     start_ns: int
     step: int
-    dt: float = 0.001
-    events: np.ndarray | None = None
-    mem: np.ndarray | None = None
+    dt: float
     announced: set = field(default_factory=set)
-    done: list[int] = field(default_factory=lambda: [0])
     next: int = 0
     pen: PenTrail = field(default_factory=PenTrail)
     encoder: SampleEncoder | None = None
+
+    def finished(self) -> int:
+        """Rows the loop has finished: all once it has ended; before that, those above the
+        newest row that has a time (the log is NaN until a tick writes its row, time first)."""
+        progress = self.arrays.progress
+        if progress[1] == 1.0:
+            return int(progress[0])
+        t = self.arrays.log[:, ctl.L_T]
+        lo, hi = self.next, len(t)  # rows below self.next are known to be written
+        while lo < hi:  # the first NaN time: rows fill from the top
+            mid = (lo + hi) // 2
+            if np.isnan(t[mid]):
+                hi = mid
+            else:
+                lo = mid + 1
+        return max(self.next, lo - 1)
 
 
 class ControlStream:
@@ -176,17 +192,30 @@ class ControlStream:
         self._start_ns, self._guided = int(start_ns), bool(guided)
 
     # -- the loop's side (controller.LoopWatch) ---------------------------------------------
-    def watch(self, dt: float, log: np.ndarray, truth: np.ndarray | None, ref: np.ndarray,
-              events: np.ndarray | None = None, mem: np.ndarray | None = None) -> list[int]:
+    def watch(self, dt: float, arrays, truth: np.ndarray | None, ref: np.ndarray) -> None:
+        """A loop is about to run on ``arrays`` (``controller.LoopArrays``)."""
         try:
             stroke = ref[:, ctl.R_STROKE].astype(np.int32) if self._guided else None
-            run = _Run(log, truth, stroke, self._start_ns, decimation(dt, self.rate_hz),
-                       float(dt), events, mem)
+            run = _Run(arrays, truth, stroke, self._start_ns, decimation(dt, self.rate_hz),
+                       float(dt))
         except Exception:  # whatever goes wrong here, the loop runs unwatched
-            return [0]
+            return
         with self._lock:
             self._runs.append(run)
-        return run.done
+
+    def external(self, dt: float, ref: np.ndarray) -> Callable[[Any], bool]:
+        """For a loop in the robot's own process (``ExternalLoop.run_loop(watch=…)``): called
+        every few ms with its arrays in shared memory; takes them the first time, never asks
+        the loop to end."""
+        seen: list[bool] = []
+
+        def watch(arrays) -> bool:
+            if not seen:
+                seen.append(True)
+                self.watch(dt, arrays, None, ref)
+            return False
+
+        return watch
 
     # -- the publishing thread --------------------------------------------------------------
     def _serve(self) -> None:
@@ -216,25 +245,29 @@ class ControlStream:
 
     def _publish(self, run: _Run, ended: bool = False) -> None:
         self._announce(run)
-        n = run.done[0]
+        n = run.finished()
         if n <= run.next:
             if ended:
                 run.pen.update(self.server, np.zeros((0, 3)), None, 0, final=True)
             return
-        first = -(-run.next // run.step) * run.step
-        idx = np.arange(first, n, run.step)
+        # every `step` ticks of the robot's clock (rows are ticks unless the robot skipped some)
+        ticks = np.rint(run.arrays.log[run.next:n, ctl.L_T] / run.dt).astype(np.int64)
+        keep = np.flatnonzero(ticks % run.step == 0)
+        idx, ticks = run.next + keep, ticks[keep]
         run.next = n
         if len(idx) > MAX_BATCH:
             self.skipped += len(idx) - MAX_BATCH
-            idx = idx[-MAX_BATCH:]
+            idx, ticks = idx[-MAX_BATCH:], ticks[-MAX_BATCH:]
         if len(idx) == 0:
+            if ended:
+                run.pen.update(self.server, np.zeros((0, 3)), None, 0, final=True)
             return
-        stroke = np.full(len(idx), -1, dtype=np.int32)
-        if run.stroke is not None:
-            inside = idx < len(run.stroke)
-            stroke[inside] = run.stroke[idx[inside]]
+        if run.stroke is not None:  # as the session records it: the reference tick's stroke
+            stroke = run.stroke[np.minimum(ticks, len(run.stroke) - 1)]
+        else:
+            stroke = np.full(len(idx), -1, dtype=np.int32)
         truth = run.truth[idx] if run.truth is not None else None
-        fields = fields_from_log(run.log[idx], truth, stroke)
+        fields = fields_from_log(run.arrays.log[idx], truth, stroke)
         if run.encoder is None or not run.encoder.matches(fields):
             run.encoder = SampleEncoder(fields)
         self.published += publish_samples(self.server, fields, run.start_ns, run.encoder)
@@ -244,18 +277,19 @@ class ControlStream:
     def _announce(self, run: _Run) -> None:
         """A /log line for each safety rule that started acting, and for a stop."""
         acted = []
-        if run.mem is not None and run.mem[ctl.M_STOP_RULE] >= 0 and "stop" not in run.announced:
+        mem, events = run.arrays.mem, run.arrays.events
+        if mem[ctl.M_STOP_RULE] >= 0 and "stop" not in run.announced:
             run.announced.add("stop")
-            acted.append((int(run.mem[ctl.M_STOP_RULE]), int(run.mem[ctl.M_STOP_TICK]), True))
+            acted.append((int(mem[ctl.M_STOP_RULE]), int(mem[ctl.M_STOP_TICK]), True))
             run.announced.add(acted[-1][0])  # the rule that stopped is said once, as the stop
-        if run.events is not None:
-            for code in np.flatnonzero(run.events[:, sf.EV_COUNT] > 0).tolist():
-                if code not in run.announced:
-                    acted.append((code, int(run.events[code, sf.EV_FIRST]), False))
+        for code in np.flatnonzero(events[:, sf.EV_COUNT] > 0).tolist():
+            if code not in run.announced:
+                acted.append((code, int(events[code, sf.EV_FIRST]), False))
         for code, tick, stop in acted:
             run.announced.add(code)
             name, kind, _ = sf.RULES.get(code, (f"rule {code}", "", ""))
-            t = max(tick, 0) * run.dt
+            row = run.arrays.log[tick, ctl.L_T] if 0 <= tick < len(run.arrays.log) else np.nan
+            t = float(row) if np.isfinite(row) else max(tick, 0) * run.dt  # the robot's clock
             ns = run.start_ns + int(round(t * 1e9))
             text = (f"safety stop: {name} at t = {t:.3f} s" if stop
                     else f"safety {name} ({kind}) from t = {t:.3f} s")

@@ -138,3 +138,50 @@ def test_safety_rules_are_announced_as_they_act(paper_protocol, robot, char_sour
     assert stop["level"] == 4  # ERROR
     assert f"t = {g.stop.t:.3f} s" in stop["message"]
     assert len(lines) == len({e.rule for e in g.events})  # each rule once
+
+
+class _LoopElsewhere:
+    """An ``ExternalLoop`` as ``robot.franka`` is one: the loop runs on arrays of its own (there
+    in a robot process and shared memory, here in a thread) while the caller's ``watch`` is
+    called every few ms."""
+
+    def __init__(self, robot):
+        self.robot, self.dt = robot, robot.dt
+
+    def run_loop(self, ref, n_ticks, settings, transparent, watch=None):
+        import threading
+        import time
+
+        from teachingbot_cli.control.controller import LoopArrays, _run, loop_length
+
+        arrays = LoopArrays.allocate(loop_length(settings, self.robot, n_ticks))
+        out = {}
+        loop = threading.Thread(target=lambda: out.update(g=_run(
+            self.robot, ref, n_ticks, None, settings, transparent, False, arrays)))
+        loop.start()
+        while loop.is_alive():
+            if watch is not None:
+                watch(arrays)
+            time.sleep(0.002)
+        loop.join()
+        return out["g"]
+
+
+def test_a_loop_in_the_robots_own_process_is_watched_through_run_loop(paper_protocol, robot,
+                                                                      reference):
+    from teachingbot_cli.live.stream import fields_from_log
+
+    settings = ControlSettings.from_protocol(paper_protocol)
+    out = Published()
+    stream = ControlStream(out, wake_hz=200)
+    stream.writing(START_NS, guided=True)
+    robot.reset_to_tip(reference.x[0])
+    g = watched(stream, lambda: run_guided_writing(_LoopElsewhere(robot), reference, None,
+                                                   settings=settings))
+    stream.stop()
+    assert g.completed and g.n == reference.n
+    rows = np.column_stack([g.t, g.x, g.v, g.x_d, g.v_d, g.stiffness, g.damping, g.force_est,
+                            g.tau, np.zeros(g.n)])[::20]  # the log's L_* columns
+    expected = samples.encode_rows(fields_from_log(rows, None, reference.stroke[::20]))
+    got = out.topic("/control/state")
+    assert [p for p, _ in got] == [r.tobytes() for r in expected]  # no truth on a real robot
