@@ -16,7 +16,9 @@ What "live" means: on the real robot the loop runs at the robot's 1 kHz, so the 
 runs ~100× faster than real time and is never held back for a viewer: the stream keeps the same
 ``rate_hz`` per second of *simulated* time, published as fast as the loop produces it, with the
 files' time stamps (a writing appears within a few of the viewer's frames, at full plotting
-resolution). If the thread falls behind, it skips to the newest rows (at most ``MAX_BATCH`` per
+resolution) — but the thread then wakes only ``WAKE_HZ_FAST`` times a second, and a wake sends
+at most ``PER_WAKE_MAX`` samples, thinned evenly, so that the viewer's cost does not grow with the
+loop's speed (on the robot a wake has 2–3 samples; ``tb view`` replays a simulated writing whole).
 wake): the live view drops samples, the recording never does.
 """
 
@@ -38,7 +40,9 @@ from teachingbot_cli.record import schemas, topics
 
 DEFAULT_RATE_HZ = 50.0
 WAKE_HZ = 20.0
-MAX_BATCH = 2_000  #: samples published per wake at most (the newest ones)
+WAKE_HZ_FAST = 5.0  #: wakes per second while the loop runs faster than real time (simulation)
+FAST = 2.0  #: robot seconds per wall second above which a loop counts as fast
+PER_WAKE_MAX = 100  #: samples published per wake at most, thinned evenly
 PEN_HZ = 10.0  #: pen updates per second of wall time at most
 LIVE_LOG_NAME = "teachingbot.live"  #: /log lines the live view adds (the files' are teachingbot)
 
@@ -166,19 +170,24 @@ class _Run:
 class ControlStream:
     """The loop's watcher (``controller.LOOP_WATCH``) that publishes to a ``LiveServer``."""
 
-    def __init__(self, server, rate_hz: float = DEFAULT_RATE_HZ, wake_hz: float = WAKE_HZ):
-        if not rate_hz > 0 or not wake_hz > 0:
+    def __init__(self, server, rate_hz: float = DEFAULT_RATE_HZ, wake_hz: float = WAKE_HZ,
+                 per_wake_max: int = PER_WAKE_MAX):
+        if not rate_hz > 0 or not wake_hz > 0 or per_wake_max < 1:
             raise ValueError("live rates must be positive")
+        self.per_wake_max = int(per_wake_max)
         self.server = server
         self.rate_hz = float(rate_hz)
         self._period = 1.0 / wake_hz
+        self._fast_period = max(self._period, 1.0 / WAKE_HZ_FAST)
+        self._fast = False  # the last loop ran faster than real time
+        self._clock: tuple[float, float] | None = None  # (wall, robot time) at the last wake
         self._runs: list[_Run] = []
         self._lock = threading.Lock()
         self._publishing = threading.Lock()
         self._start_ns = 0
         self._guided = True
         self.published = 0
-        self.skipped = 0
+        self.thinned = 0  #: decimated samples left out because a wake had more than the maximum
         self.thread_cpu_s = 0.0  #: CPU time the publishing thread spent (the benchmark's figure)
         self._stop = threading.Event()
         self._thread = threading.Thread(target=self._serve, name="tb-live-control", daemon=True)
@@ -219,7 +228,7 @@ class ControlStream:
 
     # -- the publishing thread --------------------------------------------------------------
     def _serve(self) -> None:
-        while not self._stop.wait(self._period):
+        while not self._stop.wait(self._fast_period if self._fast else self._period):
             t0 = time.thread_time()
             try:
                 self._drain()
@@ -255,9 +264,10 @@ class ControlStream:
         keep = np.flatnonzero(ticks % run.step == 0)
         idx, ticks = run.next + keep, ticks[keep]
         run.next = n
-        if len(idx) > MAX_BATCH:
-            self.skipped += len(idx) - MAX_BATCH
-            idx, ticks = idx[-MAX_BATCH:], ticks[-MAX_BATCH:]
+        if len(idx) > self.per_wake_max:  # faster than real time: evenly fewer
+            pick = np.unique(np.rint(np.linspace(0, len(idx) - 1, self.per_wake_max)).astype(int))
+            self.thinned += len(idx) - len(pick)
+            idx, ticks = idx[pick], ticks[pick]
         if len(idx) == 0:
             if ended:
                 run.pen.update(self.server, np.zeros((0, 3)), None, 0, final=True)
@@ -268,11 +278,19 @@ class ControlStream:
             stroke = np.full(len(idx), -1, dtype=np.int32)
         truth = run.truth[idx] if run.truth is not None else None
         fields = fields_from_log(run.arrays.log[idx], truth, stroke)
+        self._pace(float(fields["t"][-1]))
         if run.encoder is None or not run.encoder.matches(fields):
             run.encoder = SampleEncoder(fields)
         self.published += publish_samples(self.server, fields, run.start_ns, run.encoder)
         last_ns = run.start_ns + int(round(float(fields["t"][-1]) * 1e9))
         run.pen.update(self.server, fields["x"], fields.get("pen_contact"), last_ns, final=ended)
+
+    def _pace(self, robot_t: float) -> None:
+        """Is the loop faster than real time? (robot seconds per wall second since last time)"""
+        now = time.monotonic()
+        if self._clock is not None and robot_t > self._clock[1] and now > self._clock[0]:
+            self._fast = (robot_t - self._clock[1]) / (now - self._clock[0]) > FAST
+        self._clock = (now, robot_t)
 
     def _announce(self, run: _Run) -> None:
         """A /log line for each safety rule that started acting, and for a stop."""

@@ -72,7 +72,7 @@ def test_a_watched_loop_is_unchanged_and_streams_the_recorded_rows(paper_protoco
     robot.reset_to_tip(reference.x[0])
     plain = run_guided_writing(robot, reference, PushingHand(), settings=settings)
     out = Published()
-    stream = ControlStream(out, rate_hz=50, wake_hz=500)  # wakes often: publishes mid-loop too
+    stream = ControlStream(out, rate_hz=50, wake_hz=500, per_wake_max=10_000)  # all, mid-loop
     stream.writing(START_NS, guided=True)
     robot.reset_to_tip(reference.x[0])
     seen = watched(stream, lambda: run_guided_writing(robot, reference, PushingHand(),
@@ -86,7 +86,7 @@ def test_a_watched_loop_is_unchanged_and_streams_the_recorded_rows(paper_protoco
     got = out.topic("/control/state")
     assert [p for p, _ in got] == [r.tobytes() for r in every]
     assert [n for _, n in got] == ns.tolist()
-    assert stream.published == len(every) and stream.skipped == 0
+    assert stream.published == len(every) and stream.thinned == 0
     pens = out.topic("/scene/pen")
     assert pens and pens[-1][1] == ns[-1]  # the pen ends where the last sample is
 
@@ -102,6 +102,23 @@ def test_an_unguided_loop_streams_no_stroke(paper_protocol, robot, reference):
     decoded = samples.decode([p for p, _ in out.topic("/control/state")])
     assert len(decoded["t"]) == len(g.t[::20]) and np.all(decoded["stroke"] == -1)
     np.testing.assert_array_equal(decoded["x"], g.x[::20])
+
+
+def test_a_loop_faster_than_real_time_is_thinned_evenly(paper_protocol, robot, reference):
+    settings = ControlSettings.from_protocol(paper_protocol)
+    out = Published()
+    stream = ControlStream(out, wake_hz=0.001, per_wake_max=30)  # one drain: the final one
+    stream.writing(START_NS, guided=True)
+    robot.reset_to_tip(reference.x[0])
+    g = watched(stream, lambda: run_guided_writing(robot, reference, PushingHand(),
+                                                   settings=settings))
+    stream.stop()
+    every = samples.encode_rows(samples.from_guided_writing(g, reference.stroke))[::20]
+    got = [p for p, _ in out.topic("/control/state")]
+    assert len(got) == 30 and stream.thinned == len(every) - 30
+    positions = [next(i for i, r in enumerate(every) if r.tobytes() == p) for p in got]
+    assert positions[0] == 0 and positions[-1] == len(every) - 1  # the whole writing, evenly
+    assert max(np.diff(positions)) - min(np.diff(positions)) <= 1
 
 
 def test_decimation_is_in_robot_time():
@@ -173,7 +190,7 @@ def test_a_loop_in_the_robots_own_process_is_watched_through_run_loop(paper_prot
 
     settings = ControlSettings.from_protocol(paper_protocol)
     out = Published()
-    stream = ControlStream(out, wake_hz=200)
+    stream = ControlStream(out, wake_hz=200, per_wake_max=10_000)
     stream.writing(START_NS, guided=True)
     robot.reset_to_tip(reference.x[0])
     g = watched(stream, lambda: run_guided_writing(_LoopElsewhere(robot), reference, None,
