@@ -96,9 +96,11 @@ def test_live_only_topics_fit_their_schemas(live_run: LiveRun):
     from teachingbot_cli.record import schemas
 
     by_topic = live_run.watcher.by_topic()
-    for topic in ("/scene/pen", "/scene/workspace", "/scene/waypoints"):
-        for _, payload in by_topic[topic].messages:
-            assert not schemas.validation_errors("foxglove.SceneUpdate", json.loads(payload))
+    for topic, ch in by_topic.items():  # the live view's own messages too (clearing, the pen …)
+        if ch.encoding == "json" and ch.schema_name in schemas.SCHEMAS:
+            for _, payload in ch.messages:
+                errors = schemas.validation_errors(ch.schema_name, json.loads(payload))
+                assert not errors, (topic, errors[:1])
     ch = by_topic["/session/progress"]
     assert ch.schema == progress.schema_bytes()
     messages = [json.loads(p) for _, p in ch.messages]
@@ -114,11 +116,20 @@ def test_live_only_topics_fit_their_schemas(live_run: LiveRun):
             following = keys[keys.index(m["current"]["key"]) + 1]
             if "/retry" not in following:  # a retry is not planned, it is asked for
                 assert m["next"]["key"] == following, m["text"]
-    # the pen moves and touches the paper in guided writings
+    # the pen: each tip is where a recorded sample had it, every guided writing draws ink
+    from teachingbot_cli.record import samples
+
+    files = file_messages(live_run.live_folder)
+    xs = samples.decode([p for _, p in files["/control/state"]["messages"]])["x"]
+    recorded = {tuple(np.round(x, 5)) for x in xs}
     pens = [json.loads(p) for _, p in by_topic["/scene/pen"].messages]
     tips = [e["spheres"][0]["pose"]["position"] for m in pens for e in m["entities"]
             if e["id"] == "pen"]
-    assert len({(p["x"], p["y"]) for p in tips}) > 3
+    assert tips and all((p["x"], p["y"], p["z"]) in recorded for p in tips)
+    guided = sum(1 for w in manifest["writings"] if "ticks" in w["summary"])
+    inked = {e["timestamp"]["sec"] // 100 for m in pens for e in m["entities"]
+             if e["id"].startswith("ink/")}  # simulated writings have a 100 s slot each
+    assert guided == 2 and len(inked) == guided
 
 
 def test_a_vanished_client_changes_nothing_recorded(live_run: LiveRun):
