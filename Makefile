@@ -6,8 +6,9 @@ STAMP  := $(VENV)/.installed
 DATA   := .cache/hanzi-writer-data-2.0.1.tgz
 RUNS   ?= runs
 JOBS   ?= 2
+MODULE ?=
 
-.PHONY: all setup data run test test-slow bench lint clean distclean
+.PHONY: all setup data run test test-slow bench mutate lint clean distclean
 
 all: test
 
@@ -42,11 +43,20 @@ bench:
 	@$(MAKE) --no-print-directory setup data 1>&2
 	@$(BIN)/tb bench
 
+## mutate: mutation testing (mutmut) of every configured module, or of MODULE=control/safety.py
+## (docs/mutation.md); scores in out/mutation/scores.json. Not part of `make test`.
+$(VENV)/.installed-mutate: pyproject.toml $(STAMP)
+	$(BIN)/python -m pip install --quiet -e '.[dev,mutate]'
+	touch $@
+
+mutate: $(VENV)/.installed-mutate data
+	$(BIN)/python tools/mutate.py $(MODULE) --jobs $(JOBS)
+
 lint: setup
-	$(BIN)/ruff check teachingbot_cli tests
+	$(BIN)/ruff check teachingbot_cli tests tools
 
 clean:
-	rm -rf $(RUNS) .pytest_cache
+	rm -rf $(RUNS) .pytest_cache out/mutation
 
 distclean: clean
 	rm -rf $(VENV) .cache
