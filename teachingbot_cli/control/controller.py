@@ -384,10 +384,10 @@ def tick(k, s, ref, p, mem, events, logs, tau, w):
                 xd[a] = ref[kk, R_X + a]
                 vd[a] = ref[kk, R_V + a]
                 bd[a] = ref[kk, R_B + a]
-            worst = sf.clamp_stiffness(ref[kk, R_K:R_K + 3], p[P_K_MIN:P_K_MIN + 3],
-                                       p[P_K_MAX:P_K_MAX + 3], kd)
-            if worst != 0.0:
-                sf.record(events, sf.STIFFNESS_CLAMP, k, worst, p[P_K_MAX])
+            ax = sf.clamp_stiffness(ref[kk, R_K:R_K + 3], p[P_K_MIN:P_K_MIN + 3],
+                                    p[P_K_MAX:P_K_MAX + 3], kd)
+            if ax >= 0:  # the stiffness asked for, against the bound it was clamped to
+                sf.record(events, sf.STIFFNESS_CLAMP, k, ref[kk, R_K + ax], kd[ax])
         ok = True
         for a in range(3):
             if not (np.isfinite(xd[a]) and np.isfinite(vd[a]) and np.isfinite(bd[a])

@@ -155,20 +155,23 @@ def all_finite(a):
 
 @njit(cache=True)
 def clamp_stiffness(k, k_min, k_max, out):
-    """out ← clamp(k, k_min, k_max) per axis; returns the largest excursion (0 if none)."""
-    worst = 0.0
+    """out ← clamp(k, k_min, k_max) per axis; returns the axis clamped by the most (−1 if none)."""
+    worst = -1
+    excess = 0.0
     for a in range(k.shape[0]):
         v = k[a]
         if v < k_min[a]:
             out[a] = k_min[a]
-            if k_min[a] - v > abs(worst):
-                worst = v
+            d = k_min[a] - v
         elif v > k_max[a]:
             out[a] = k_max[a]
-            if v - k_max[a] > abs(worst):
-                worst = v
+            d = v - k_max[a]
         else:
             out[a] = v
+            continue
+        if d > excess:
+            excess = d
+            worst = a
     return worst
 
 
