@@ -4,7 +4,7 @@ Python, where the MuJoCo scene, which calls MuJoCo from compiled code, cannot ru
 
 Seven joints: joints 1–3 move the pen tip along workspace x, y, z (metres), joints 4–6 turn it
 about those axes (rad), joint 7 moves nothing (the null space). So J = [I₆ | 0] everywhere,
-M = m I₇, c = ``coriolis`` (a constant vector, given), and a constant gravity load G that the
+M = m I₇, c = C q̇ (``coriolis`` gives the constant 7×7 C), and a constant gravity load G that the
 robot compensates itself (like the FR3) or not. One tick is a semi-implicit Euler step of
 M q̈ = τ_motor − G − c + Jᵀ (F_hand; 0), with τ_motor = τ + G on a compensating robot; the
 torque sensor reads τ_J = τ_motor, so the controller's estimate τ̂_ext = M q̈ + c + g − τ_J is
@@ -47,7 +47,7 @@ class AnalyticArm:
         self.gravity_compensated = gravity_compensated
         self.mass = mass
         self.g = np.zeros(N) if gravity is None else np.asarray(gravity, dtype=float)
-        self.c = np.zeros(N) if coriolis is None else np.asarray(coriolis, dtype=float)
+        self.coriolis = np.zeros((N, N)) if coriolis is None else np.asarray(coriolis, float)
         self.truth = np.zeros(7)
         self.state = RobotState()
         self.q = np.zeros(N)
@@ -64,7 +64,7 @@ class AnalyticArm:
         self.dq[:] = 0.0
         self.sent.clear()
         self.stopped = False
-        self._publish(self.g if self.gravity_compensated else np.zeros(N))
+        self._publish(self.g.copy())  # at rest: held against gravity
 
     def _publish(self, tau_motor: np.ndarray) -> None:
         s = self.state
@@ -81,6 +81,10 @@ class AnalyticArm:
         s.mass[:] = self.mass * np.eye(N)
         self.truth[6] = 1.0 if self.q[2] <= 0.0 else 0.0
 
+    @property
+    def c(self) -> np.ndarray:
+        return self.coriolis @ self.dq
+
     def read(self) -> RobotState:
         return self.state
 
@@ -93,7 +97,7 @@ class AnalyticArm:
         motor = tau + (self.g if self.gravity_compensated else 0.0)
         ext = np.zeros(N)
         ext[:3] = self.hand
-        qdd = (motor - self.g - self.c + ext) / self.mass
+        qdd = (motor - self.g - self.c + ext) / self.mass  # c of the state the step starts in
         self.dq += self.dt * qdd
         self.q += self.dt * self.dq
         self.truth[:3] = self.hand
