@@ -146,6 +146,8 @@ def test_clamp_stiffness_within_bounds_changes_nothing():
     ([0.0, 1210.0, 700.0], 0, [200.0, 1200.0, 700.0]),     # −200 on x (K = 0), then +10 on y
     ([700.0, 1000.0, 1600.0], 2, [700.0, 1000.0, 1500.0]),  # z over its own K_max (1500)
     ([250.0, 1250.0, 50.0], 1, [250.0, 1200.0, 100.0]),    # +50 on y, −50 on z: the first
+    ([1200.5, 700.0, 700.0], 0, [1200.0, 700.0, 700.0]),   # half a N/m over is a clamp too
+    ([700.0, 199.75, 700.0], 1, [700.0, 200.0, 700.0]),
 ])
 def test_clamp_stiffness_clamps_both_ways_and_names_the_axis_clamped_most(k, axis, clamped):
     out = np.zeros(3)
@@ -243,6 +245,12 @@ def test_a_limit_rule_that_stops_is_reported_as_the_stop():
     assert (e.rule, e.kind, e.tick, e.count, e.value, e.limit) == \
         ("torque_limit", "stop", 11, 7, 101.0, 87.0)
     assert e.t == pytest.approx(0.022) and e.message == "held too long"
+
+
+def test_a_stop_without_a_message_has_none():
+    (stop,) = sf.events_from_table(sf.new_event_table(), 0.001, sf.FORCE_LIMIT, 3, 41.0, 40.0)
+    assert stop.message == "" and stop.describe() == \
+        "force_limit at t = 0.003 s (tick 3): 41 N vs limit 40 N"
 
 
 def test_no_events_and_no_stop():
