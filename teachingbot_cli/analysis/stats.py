@@ -82,6 +82,8 @@ def paired_test(a, b, *, metric: str = "", names: tuple[str, str] = ("a", "b"),
     b = np.asarray(b, dtype=float)
     if a.shape != b.shape or a.ndim != 1:
         raise ValueError(f"paired samples need equal 1-D shapes, got {a.shape} and {b.shape}")
+    if participants and len(participants) != len(a):
+        raise ValueError(f"{len(participants)} participant names for {len(a)} pairs")
     keep = np.isfinite(a) & np.isfinite(b)
     who = tuple(p for p, k in zip(participants, keep, strict=False) if k) if participants else ()
     a, b = a[keep], b[keep]
