@@ -41,14 +41,16 @@ class AnalyticArm:
     """The arm above, behind the Robot protocol (``read``/``write``, with a hand and truth)."""
 
     def __init__(self, *, mass: float = 2.0, gravity=None, gravity_compensated: bool = True,
-                 coriolis=None, joint_limits: JointLimits | None = None, dt: float = 0.001):
+                 coriolis=None, joint_limits: JointLimits | None = None, dt: float = 0.001,
+                 report_truth: bool = True):
         self.dt = dt
         self.limits = joint_limits or limits()
         self.gravity_compensated = gravity_compensated
         self.mass = mass
         self.g = np.zeros(N) if gravity is None else np.asarray(gravity, dtype=float)
         self.coriolis = np.zeros((N, N)) if coriolis is None else np.asarray(coriolis, float)
-        self.truth = np.zeros(7)
+        self._truth = np.zeros(7)
+        self.truth = self._truth if report_truth else None  # None: like a real robot
         self.state = RobotState()
         self.q = np.zeros(N)
         self.dq = np.zeros(N)
@@ -79,7 +81,7 @@ class AnalyticArm:
         s.coriolis[:] = self.c
         s.gravity[:] = self.g
         s.mass[:] = self.mass * np.eye(N)
-        self.truth[6] = 1.0 if self.q[2] <= 0.0 else 0.0
+        self._truth[6] = 1.0 if self.q[2] <= 0.0 else 0.0
 
     @property
     def c(self) -> np.ndarray:
@@ -100,7 +102,7 @@ class AnalyticArm:
         qdd = (motor - self.g - self.c + ext) / self.mass  # c of the state the step starts in
         self.dq += self.dt * qdd
         self.q += self.dt * self.dq
-        self.truth[:3] = self.hand
+        self._truth[:3] = self.hand
         self._publish(motor)
 
     def stop(self) -> None:
