@@ -60,10 +60,26 @@ class ModuleSpec:
     min_score: float
     functions: dict[str, float] = field(default_factory=dict)
     """Optional bars on single functions (the controller's ``tick``), percent."""
+    label: str = ""
+    """The entry's name in pyproject.toml (the module path, or e.g. ``control/controller.py
+    (loop)`` for a second entry on the same module with another scope)."""
+    scope: tuple[str, ...] = ()
+    """If given, only these functions are mutated (``Class.method`` for methods); the score is
+    theirs, and the report says which functions were left out."""
+
+    def patterns(self) -> list[str]:
+        """mutmut's mutant-name patterns for ``scope`` (empty: the whole module)."""
+        module = f"{PACKAGE}.{self.path.removesuffix('.py').replace('/', '.')}"
+        out = []
+        for fn in self.scope:
+            mangled = "xǁ" + "ǁ".join(fn.split(".")) if "." in fn else f"x_{fn}"
+            out.append(f"{module}.{mangled}__mutmut_*")
+        return out
 
     @property
     def slug(self) -> str:
-        return self.path.removesuffix(".py").replace("/", ".")
+        name = (self.label or self.path).replace(".py", "").replace("/", ".")
+        return re.sub(r"[^A-Za-z0-9_.-]+", "-", name).strip("-")
 
     @property
     def source(self) -> Path:
@@ -76,9 +92,11 @@ def load_settings() -> tuple[dict, dict, dict[str, ModuleSpec]]:
     tool = data.get("tool", {})
     mut = tool.get("teachingbot", {}).get("mutation", {})
     specs = {}
-    for path, entry in mut.get("modules", {}).items():
-        specs[path] = ModuleSpec(path, tuple(entry["tests"]), float(entry["min_score"]),
-                                 {k: float(v) for k, v in entry.get("functions", {}).items()})
+    for label, entry in mut.get("modules", {}).items():
+        specs[label] = ModuleSpec(entry.get("module", label), tuple(entry["tests"]),
+                                  float(entry["min_score"]),
+                                  {k: float(v) for k, v in entry.get("functions", {}).items()},
+                                  label, tuple(entry.get("scope", ())))
     return tool.get("mutmut", {}), tool.get("pytest", {}).get("ini_options", {}), specs
 
 
@@ -202,7 +220,11 @@ def _score(detected: int, counted: int) -> float | None:
 
 def score(spec: ModuleSpec, status: dict[str, str], diffs: dict[str, str],
           equivalents: list[dict]) -> dict:
-    entries = [e for e in equivalents if e["module"] == spec.path]
+    entries = [e for e in equivalents if e["module"] == spec.path
+               and (not spec.scope or e["function"] in spec.scope)]
+    left_out = sorted({function_of(n) for n in status} - set(spec.scope)) if spec.scope else []
+    if spec.scope:
+        status = {n: s for n, s in status.items() if function_of(n) in spec.scope}
     used: set[int] = set()
     buckets: dict[str, int] = {}
     per_function: dict[str, dict[str, int]] = {}
@@ -239,8 +261,10 @@ def score(spec: ModuleSpec, status: dict[str, str], diffs: dict[str, str],
         if s is None or s < bar:
             failed.append(f"function {fn}")
     return {
-        "module": spec.path,
+        "module": spec.label or spec.path,
         "tests": list(spec.tests),
+        "scope": list(spec.scope) or "whole module",
+        "functions_left_out": left_out,
         "mutants": total,
         "killed": killed,
         "survived": len(survivors),
@@ -273,18 +297,20 @@ def run_module(spec: ModuleSpec, mutmut_cfg: dict, pytest_cfg: dict, out: Path, 
     env["PYTHONDONTWRITEBYTECODE"] = "1"
     if kernels:
         env["NUMBA_DISABLE_JIT"] = "1"
-    print(f"== {spec.path}: {len(spec.tests)} test file(s)"
+    print(f"== {spec.label or spec.path}: {len(spec.tests)} test file(s)"
+          + (f", functions {', '.join(spec.scope)}" if spec.scope else "")
           + (", kernels as plain Python (NUMBA_DISABLE_JIT=1)" if kernels else ""), flush=True)
     start = time.monotonic()
     log = folder / "mutmut.log"
     with log.open("w", encoding="utf-8") as f:
-        res = subprocess.run([sys.executable, "-m", "mutmut", "run", "--max-children", str(jobs)],
+        res = subprocess.run([sys.executable, "-m", "mutmut", "run", "--max-children", str(jobs),
+                              *spec.patterns()],
                              cwd=folder, env=env, stdout=f, stderr=subprocess.STDOUT, check=False)
     seconds = round(time.monotonic() - start, 1)
     meta = folder / "mutants" / PACKAGE / (spec.path + ".meta")
     if res.returncode != 0 or not meta.exists():
         tail = "\n".join(log.read_text(encoding="utf-8", errors="replace").splitlines()[-30:])
-        return {"module": spec.path, "error": f"mutmut exited with {res.returncode}", "log": str(log),
+        return {"module": spec.label or spec.path, "error": f"mutmut exited with {res.returncode}", "log": str(log),
                 "log_tail": tail, "seconds": seconds, "below_bar": ["module"]}
     status, diffs = read_results(folder, spec)
     result = score(spec, status, diffs, equivalents)
@@ -298,11 +324,11 @@ def run_module(spec: ModuleSpec, mutmut_cfg: dict, pytest_cfg: dict, out: Path, 
 
 def report_line(r: dict) -> str:
     if "error" in r:
-        return f"{r['module']:<28} ERROR {r['error']} (see {r['log']})"
+        return f"{r['module']:<34} ERROR {r['error']} (see {r['log']})"
     bar = r["bars"]["module"]
     flag = "ok" if not r["below_bar"] else "BELOW " + ", ".join(r["below_bar"])
     s = "n/a" if r["score"] is None else f"{r['score']:.1f} %"
-    return (f"{r['module']:<28} {s:>8}  killed {r['killed']:>4}/{r['mutants'] - r['equivalent']:<4}"
+    return (f"{r['module']:<34} {s:>8}  killed {r['killed']:>4}/{r['mutants'] - r['equivalent']:<4}"
             f" equivalent {r['equivalent']:>3}  survivors {r['survived']:>3}  "
             f"{r['seconds']:>6.0f} s  bar {bar:g} %  {flag}")
 
