@@ -288,9 +288,20 @@ def _mutant_order(name: str) -> tuple[str, int]:
 
 # ----------------------------------------------------------------------------- running
 def run_module(spec: ModuleSpec, mutmut_cfg: dict, pytest_cfg: dict, out: Path, jobs: int,
-               equivalents: list[dict]) -> dict:
+               equivalents: list[dict], rescore: dict | None = None) -> dict:
     source = spec.source.read_text(encoding="utf-8")
     kernels = has_kernels(source)
+    if rescore is not None:  # score the last run again (after editing the equivalent list)
+        folder = out / spec.slug
+        if not (folder / "mutants").exists() or "seconds" not in rescore:
+            return {"module": spec.label or spec.path, "error": "no earlier run to rescore",
+                    "log": str(folder / "mutmut.log"), "seconds": 0.0, "below_bar": ["module"]}
+        status, diffs = read_results(folder, spec)
+        result = score(spec, status, diffs, equivalents)
+        result["seconds"] = rescore["seconds"]
+        result["kernels_as_python"] = kernels
+        _write_survivors(folder, result)
+        return result
     folder = stage(spec, mutmut_cfg, pytest_cfg, out)
     env = dict(os.environ)
     env.setdefault("TB_CACHE_DIR", str(ROOT / ".cache"))  # the downloaded character data
@@ -316,10 +327,14 @@ def run_module(spec: ModuleSpec, mutmut_cfg: dict, pytest_cfg: dict, out: Path, 
     result = score(spec, status, diffs, equivalents)
     result["seconds"] = seconds
     result["kernels_as_python"] = kernels
+    _write_survivors(folder, result)
+    return result
+
+
+def _write_survivors(folder: Path, result: dict) -> None:
     with (folder / "survivors.txt").open("w", encoding="utf-8") as f:
         for s in result["survivors"]:
             f.write(f"# {s['mutant']} ({s['status']}) in {s['function']}\n{s['diff']}\n\n")
-    return result
 
 
 def report_line(r: dict) -> str:
@@ -341,6 +356,9 @@ def main(argv: list[str] | None = None) -> int:
                          + ", ".join(specs))
     ap.add_argument("--jobs", type=int, default=2, help="mutants tested in parallel")
     ap.add_argument("--out", type=Path, default=ROOT / "out" / "mutation")
+    ap.add_argument("--rescore", action="store_true",
+                    help="score the last run of each module again without running mutmut "
+                         "(after editing tools/equivalent_mutants.toml)")
     args = ap.parse_args(argv)
     chosen = args.modules or list(specs)
     unknown = [m for m in chosen if m not in specs]
@@ -354,7 +372,8 @@ def main(argv: list[str] | None = None) -> int:
     scores = json.loads(scores_path.read_text(encoding="utf-8")) if scores_path.exists() else {}
     bad = False
     for path in chosen:
-        r = run_module(specs[path], mutmut_cfg, pytest_cfg, args.out, args.jobs, equivalents)
+        r = run_module(specs[path], mutmut_cfg, pytest_cfg, args.out, args.jobs, equivalents,
+                       scores.get(path, {}) if args.rescore else None)
         scores[path] = r
         scores_path.write_text(json.dumps(scores, indent=2, ensure_ascii=False) + "\n",
                                encoding="utf-8")

@@ -16,6 +16,7 @@ FIELDS = ("sd_diff", "t", "p", "d_z", "ci_low", "ci_high")
 
 
 # ----------------------------------------------------------------------------- describe
+@pytest.mark.filterwarnings("error")  # one value: no "degrees of freedom <= 0" on the way
 def test_describe_one_two_and_no_values():
     s = describe([4.0])
     assert (s.mean, s.n) == (4.0, 1) and math.isnan(s.sd)
