@@ -356,3 +356,40 @@ def test_a_fade_logs_mode_two_and_ends(paper_protocol):
     for k in range(1, 7):  # towards g at 0.5 N·m per tick
         prev = prev + np.clip(s.gravity - prev, -0.5, 0.5)
         np.testing.assert_allclose(lp.log[k, C.L_TAU:C.L_TAU + 7], prev)
+
+
+def test_a_real_arms_jacobian_has_small_pivots(paper_protocol):
+    """The FR3's tip Jacobian has entries of a few tenths (metres of lever): J Jᵀ has pivots
+    below 1, and the law must come out the same."""
+    global J, M
+    saved = J, M
+    try:
+        J = 0.3 * saved[0]
+        p = params(paper_protocol)
+        s = state()
+        s.jacobian[:] = J
+        s.tip_vel[:] = J @ s.dq
+        assert np.linalg.cholesky(J @ J.T + 1e-9 * np.eye(6)).diagonal().min() < 1.0
+        lp = Loop(p, reference())
+        lp.tick(0, s)
+        np.testing.assert_allclose(lp.tau, law(s, reference()[0], p, s.tip_rot), rtol=1e-9,
+                                   atol=1e-9)
+    finally:
+        J, M = saved
+
+
+def test_a_nonfinite_state_during_a_torque_limit_stop_fades_from_then(paper_protocol):
+    """Rule 0 (the torque limit) stopping, then a NaN in the state: the stop keeps its rule and
+    the fade's ramp and hold count from the NaN."""
+    p = params(paper_protocol, P_SAT_TICKS=0, P_RAMP_TICKS=3, P_HOLD_TICKS=2)
+    p[C.P_TAU_MAX:C.P_TAU_MAX + 7] = 1.0
+    lp = Loop(p, reference(xd=(0.3, 0.0, 0.03)))
+    s = state()
+    assert lp.tick(0, s) == C.STOPPING
+    assert lp.mem[C.M_STOP_RULE] == sf.TORQUE_LIMIT == 0 and lp.mem[C.M_STOP_TICK] == 0
+    assert lp.tick(1, s) == C.STOPPING
+    bad = state()
+    bad.q[0] = np.nan
+    codes = [lp.tick(k, bad) for k in range(2, 8)]
+    assert lp.mem[C.M_STOP_RULE] == sf.TORQUE_LIMIT and lp.mem[C.M_STOP_TICK] == 2
+    assert codes == [C.STOPPING] * 5 + [C.DONE]
