@@ -157,3 +157,28 @@ def test_ticks_go_to_the_nearest_waypoint_by_phase():
     per = M.force_per_waypoint(f, stroke, (3,))
     np.testing.assert_allclose(per[0], [1.5, (4 + 8 + 16) / 3, 48.0])
     assert dtw.distance(np.zeros((1, 2)), np.zeros((1, 2))) == 0.0
+
+
+def test_stroke_weights_of_a_character_in_metres():
+    """Lengths below one unit (a 3 cm stroke in metres) still weigh by length."""
+    ref = wp([[0.0, 0.0], [0.03, 0.0]], [[0.0, 0.01], [0.0, 0.02]], unit="m")
+    np.testing.assert_allclose(M.stroke_weights(ref), [0.03, 0.01])
+
+
+@pytest.mark.filterwarnings("error")  # waypoints without ticks stay NaN, quietly
+def test_force_of_a_two_tick_stroke_and_a_mask_of_integers():
+    stroke = np.array([0, 0, 1, 1, 1])
+    f = np.array([[1.0, 0, 0], [3.0, 0, 0], [2.0, 0, 0], [4.0, 0, 0], [6.0, 0, 0]])
+    per = M.force_per_waypoint(f, stroke, (2, 4))
+    np.testing.assert_allclose(per[0], [1.0, 3.0])  # phases 0 and 1: one tick each
+    np.testing.assert_allclose(per[1], [2.0, np.nan, 4.0, 6.0])  # phases 0, ½, 1 of 4 points
+    masked = M.force_per_waypoint(f, stroke, (2, 4), [1, 0, 1, 1, 0])  # 0/1, not booleans
+    np.testing.assert_allclose(masked[0], [1.0, np.nan])
+    np.testing.assert_allclose(masked[1], [2.0, np.nan, 4.0, np.nan])
+
+
+def test_the_improvement_refusal_says_what_to_report():
+    with pytest.raises(DataError, match=r"^improvement is undefined when D_pre = 0 \(the pre-test "
+                                        r"matched the reference exactly\): report D_eval "
+                                        r"instead$"):
+        M.improvement(0.0, 0.5)
