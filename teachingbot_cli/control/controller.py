@@ -772,6 +772,10 @@ def _run(robot: Robot, ref: np.ndarray, n_ticks: int, hand: Hand | None, setting
         p[P_Q0:P_Q0 + N_JOINTS] = state.q  # the posture the null space holds
         tau_start = state.tau_J - (0.0 if p[P_ADD_GRAVITY] > 0.0 else state.gravity)
         x_view, v_view = state.tip_pos, state.tip_vel[:3]
+        # the "last good command" before any tick: no impedance, at the start (a stop in the
+        # first tick then blends from nothing to the hold where the tip is, not from the origin)
+        if np.all(np.isfinite(state.tip_pos)):
+            mem[M_XD_OK:M_XD_OK + 3] = state.tip_pos
         # a simulated robot may run the tick and its step in one native call (same results)
         step = (robot.fused_stepper(ref, p, mem, events, log, tau, w, truth)
                 if isinstance(robot, FusedStepping) and truth is not None and not time_ticks
