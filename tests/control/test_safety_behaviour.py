@@ -273,11 +273,21 @@ def test_joint_position_limit_both_sides(paper_protocol, axis, sign):
 
 
 def test_joint_position_outside_at_the_start_stops_at_once(paper_protocol):
+    """A stop in the very first tick holds where the tip is: no command came before it, so
+    the blend starts from no impedance at the start position (not at the frame's origin)."""
     arm = AnalyticArm(joint_limits=limits(q_lim=0.1))
     st = settings(paper_protocol)
-    g = run(arm, hold([0.0, -0.07, 0.03], 0.1), st)
+    start = np.array([0.02, -0.07, 0.03])
+    g = run(arm, hold(start, 0.1), st)
     assert_stopped(g, "joint_position", value=0.02, limit=0.0)
     assert g.stop.tick == 0
+    np.testing.assert_allclose(g.x_d, np.tile(start, (g.n, 1)), atol=1e-12)
+    np.testing.assert_allclose(g.x, np.tile(start, (g.n, 1)), atol=1e-9)  # nothing pulls it
+    np.testing.assert_allclose(g.tau, 0.0, atol=1e-9)
+    ramp = round(st.safety.stop_ramp_s / arm.dt)
+    s = smoothstep(np.arange(g.n) / ramp)[:, None]
+    np.testing.assert_allclose(g.stiffness, s * np.asarray(st.impedance.k_min), rtol=1e-12)
+    np.testing.assert_allclose(g.damping, s * np.full(3, st.safety.hold_damping_ns_m), rtol=1e-12)
 
 
 @pytest.mark.parametrize("sign", [1.0, -1.0])
@@ -316,6 +326,7 @@ def test_torque_held_at_its_limit_too_long_stops(paper_protocol, sign):
     assert g.stop.value == pytest.approx(asked, rel=1e-9) and g.stop.value > 0.3
     assert g.stop.count > 51
     assert_follows_the_law(g, ref, arm, st)
+    assert_stop_ramp(g, st, arm)  # rule 0 stops like any other
 
 
 def test_a_torque_limit_held_briefly_is_only_recorded(paper_protocol):
@@ -404,6 +415,7 @@ def assert_fades(g, arm, k0, st, logged_from=None):
         np.testing.assert_allclose(g.tau[k], want, rtol=0, atol=1e-12)
         prev = want
     np.testing.assert_allclose(g.tau[-1], comp, atol=1e-12)
+    np.testing.assert_allclose(g.t, np.arange(g.n) * arm.dt, rtol=0, atol=1e-12)
     assert np.abs(g.tau[k0 - 1] - comp).max() > 3.0  # there was something to fade
     k1 = k0 if logged_from is None else logged_from
     assert np.all(g.v_d[k1:] == 0) and np.all(g.stiffness[k1:] == 0)

@@ -393,3 +393,29 @@ def test_a_nonfinite_state_during_a_torque_limit_stop_fades_from_then(paper_prot
     codes = [lp.tick(k, bad) for k in range(2, 8)]
     assert lp.mem[C.M_STOP_RULE] == sf.TORQUE_LIMIT and lp.mem[C.M_STOP_TICK] == 2
     assert codes == [C.STOPPING] * 5 + [C.DONE]
+
+
+@pytest.mark.parametrize("what", ["q_max", "q_min", "dq", "x_hi", "z_lo"])
+def test_exactly_at_a_limit_is_inside(paper_protocol, what):
+    """The stop rules act past their limits: a joint at its limit minus the margin, a joint
+    velocity at its limit, the tip on a face of the box all run on."""
+    p = params(paper_protocol)
+    s = state()
+    m = p[C.P_Q_MARGIN]
+    if what == "q_max":
+        s.q[3] = p[C.P_Q_MAX + 3] - m
+    elif what == "q_min":
+        s.q[1] = p[C.P_Q_MIN + 1] + m
+    elif what == "dq":
+        s.dq[4] = -p[C.P_DQ_MAX + 4]
+        s.tip_vel[:] = J @ s.dq
+    elif what == "x_hi":
+        s.tip_pos[0] = p[C.P_BOX + 1]
+    else:
+        s.tip_pos[2] = p[C.P_BOX + 4]
+    lp = Loop(p, reference(xd=s.tip_pos.copy()))
+    assert lp.tick(0, s) == C.RUNNING and lp.mem[C.M_STOP_RULE] == -1
+    nudge = {"q_max": (s.q, 3, 1e-9), "q_min": (s.q, 1, -1e-9), "dq": (s.dq, 4, -1e-9),
+             "x_hi": (s.tip_pos, 0, 1e-9), "z_lo": (s.tip_pos, 2, -1e-9)}[what]
+    nudge[0][nudge[1]] += nudge[2]
+    assert Loop(p, reference(xd=s.tip_pos.copy())).tick(0, s) == C.STOPPING
