@@ -168,3 +168,99 @@ def test_curvature_edges():
     pause = np.vstack([straight(11)[:6], np.tile(straight(11)[5], (5, 1)), straight(11)[6:]])
     k = curvature(pause)
     assert np.all(np.isfinite(k))
+
+
+def test_three_waypoints_have_a_curvature():
+    """Three points on a circle of radius r: κ = 1/r at the middle one."""
+    r = 0.02
+    a = np.array([0.0, 0.1, 0.2])
+    k = curvature(np.column_stack([r * np.cos(a), r * np.sin(a)]))
+    assert k[1] == pytest.approx(1 / r, rel=0.02)
+
+
+def test_curvature_at_the_ends_of_a_circle():
+    """Second-order differences at the ends too: the ends of an arc are as curved as its
+    middle."""
+    r = 0.04
+    a = np.linspace(0.2, 2.5, 300)
+    k = curvature(np.column_stack([r * np.cos(a), r * np.sin(a)]))
+    np.testing.assert_allclose(k[[0, -1]], 1 / r, rtol=1e-3)
+
+
+def test_curvature_of_a_microscopic_arc():
+    """The 'not moving' threshold is relative to the stroke's own speed."""
+    r = 1e-7
+    a = np.linspace(0.0, 2.0, 50)
+    k = curvature(np.column_stack([r * np.cos(a), r * np.sin(a)]))
+    np.testing.assert_allclose(k[1:-1], 1 / r, rtol=1e-3)
+
+
+def test_smoothing_is_a_gaussian_of_sigma_in_phase_held_at_the_ends():
+    from scipy.ndimage import gaussian_filter1d
+
+    z = zigzag(101)
+    n = len(z)
+    p = gaussian_filter1d(z, 0.03 * (n - 1), axis=0, mode="nearest")
+    dt = 1.0 / (n - 1)
+    d1 = np.gradient(p, dt, axis=0, edge_order=2)
+    d2 = np.gradient(d1, dt, axis=0, edge_order=2)
+    want = np.abs(d1[:, 0] * d2[:, 1] - d1[:, 1] * d2[:, 0]) / np.hypot(d1[:, 0], d1[:, 1]) ** 3
+    np.testing.assert_allclose(curvature(z, smoothing=0.03), want, rtol=1e-9)
+
+
+def test_selection_uses_the_configured_smoothing():
+    rng = np.random.default_rng(4)
+    noisy = zigzag(201) + rng.normal(size=(201, 2)) * 1e-4
+    v = select_viapoints(noisy, 5, cfg(smoothing=0.01))
+    np.testing.assert_allclose(v.curvature, curvature(noisy, 0.01))
+    assert v.indices[1:-1] == pytest.approx([50, 100, 150], abs=4)
+
+
+def test_every_interior_waypoint_of_an_arc_can_be_a_candidate_but_no_endpoint():
+    """An arc is curved at every waypoint, its ends included: with no spacing, H = n − 1
+    without endpoints takes all n − 2 interior waypoints by curvature and one fill."""
+    a = np.linspace(0.0, 1.5, 11)
+    arc = np.column_stack([0.04 * np.cos(a), 0.04 * np.sin(a)])
+    v = select_viapoints(arc, 10, cfg(include_endpoints=False, min_spacing=0.0))
+    assert v.kinds.count("curvature") == 9 and v.kinds.count("fill") == 1
+    assert v.kinds[1:-1] == ("curvature",) * 8
+    assert v.score[0] == v.score[-1] == 0.0 and v.curvature[0] > 5.0
+
+
+def test_with_no_curvature_threshold_every_interior_waypoint_ranks():
+    v = select_viapoints(straight(11), 4, cfg(min_curvature=0.0, min_spacing=0.0))
+    assert v.kinds == ("endpoint", "curvature", "curvature", "endpoint")
+
+
+def test_endpoints_with_h_of_two_are_just_the_ends():
+    v = select_viapoints(zigzag(201), 2, cfg(include_endpoints=True))
+    np.testing.assert_array_equal(v.indices, [0, 200])
+    assert v.kinds == ("endpoint", "endpoint")
+
+
+def test_equal_scores_go_to_the_sharper_bend():
+    """With the deviation zero at every bend, all candidates score 0: the sharpest first."""
+    z = zigzag(201)
+    dev = np.zeros(201)
+    dev[25] = 0.003  # on a straight part: straight waypoints never rank
+    v = select_viapoints(z, 3, cfg(ranking="curvature_x_deviation", min_spacing=0.0), dev)
+    k = curvature(z)
+    assert v.kinds[1] == "curvature" and k[v.indices[1]] == k[1:-1].max()
+
+
+@pytest.mark.parametrize("points, needle", [
+    (np.zeros((3, 3)), r"via-points: reference stroke must be an \(n, 2\) array"),
+    (np.zeros((1, 2)), r"via-points: reference stroke has 1 waypoint\(s\)"),
+])
+def test_a_bad_reference_is_named(points, needle):
+    with pytest.raises(DataError, match="^" + needle):
+        select_viapoints(points, 1, cfg(include_endpoints=False))
+    with pytest.raises(DataError, match="^" + needle.replace("via-points: reference stroke",
+                                                             "curvature")):
+        curvature(points)
+
+
+def test_the_endpoint_refusal_says_why():
+    with pytest.raises(TBError, match=r"^via-points: include_endpoints needs H >= 2 \(both ends "
+                                      r"count\)$"):
+        select_viapoints(zigzag(201), 1, cfg(include_endpoints=True))
