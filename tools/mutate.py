@@ -293,12 +293,15 @@ def run_module(spec: ModuleSpec, mutmut_cfg: dict, pytest_cfg: dict, out: Path, 
     kernels = has_kernels(source)
     if rescore is not None:  # score the last run again (after editing the equivalent list)
         folder = out / spec.slug
-        if not (folder / "mutants").exists() or "seconds" not in rescore:
+        log = folder / "mutmut.log"
+        if not (folder / "mutants").exists() or not log.exists():
             return {"module": spec.label or spec.path, "error": "no earlier run to rescore",
-                    "log": str(folder / "mutmut.log"), "seconds": 0.0, "below_bar": ["module"]}
+                    "log": str(log), "seconds": 0.0, "below_bar": ["module"]}
         status, diffs = read_results(folder, spec)
         result = score(spec, status, diffs, equivalents)
-        result["seconds"] = rescore["seconds"]
+        # the run's time: from the staged copy being made to mutmut's last word
+        result["seconds"] = round(log.stat().st_mtime
+                                  - (folder / "pyproject.toml").stat().st_mtime, 1)
         result["kernels_as_python"] = kernels
         _write_survivors(folder, result)
         return result
@@ -374,6 +377,9 @@ def main(argv: list[str] | None = None) -> int:
     for path in chosen:
         r = run_module(specs[path], mutmut_cfg, pytest_cfg, args.out, args.jobs, equivalents,
                        scores.get(path, {}) if args.rescore else None)
+        # another run may have finished meanwhile: read the file again, replace this entry only
+        scores = json.loads(scores_path.read_text(encoding="utf-8")) if scores_path.exists() \
+            else {}
         scores[path] = r
         scores_path.write_text(json.dumps(scores, indent=2, ensure_ascii=False) + "\n",
                                encoding="utf-8")
