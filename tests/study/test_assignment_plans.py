@@ -115,3 +115,17 @@ def test_a_plan_says_which_method_teaches_a_character_and_reads_back_as_json():
                  "schedule": [{"char": c, "method": m} for c, m in a.schedule]}
     assert isinstance(d["groups"][METHODS[0]], list)
     assert Assignment(**{**a.__dict__}) == a
+
+
+def test_a_seed_gives_the_plan_it_always_gave():
+    """A study resumed or re-analysed with a newer version must find the same plan: the plan
+    of one seed is pinned here (a change to how plans are drawn must change this on purpose)."""
+    a = assign("P0-1", 0, CHARS, COUNTS, METHODS, seed=7)
+    assert a.method_order == ("TeachingBot", "FC", "RGW")
+    assert "".join(c for c, _ in a.schedule) == "山一王二田口乙木目十人日白大丨"
+
+
+def test_an_unknown_character_is_named():
+    a = assign("P0-1", 0, CHARS, COUNTS, METHODS, seed=7)
+    with pytest.raises(KeyError, match="我"):
+        a.method_of("我")
