@@ -203,10 +203,13 @@ def read_results(folder: Path, spec: ModuleSpec) -> tuple[dict[str, str], dict[s
         "from mutmut.stats import status_by_exit_code\n"
         "m = SourceFileMutationData(path=sys.argv[1]); m.load()\n"
         "status = {k: status_by_exit_code[v] for k, v in m.exit_code_by_key.items()}\n"
-        "diffs = {k: get_diff_for_mutant(k, path=sys.argv[1]) for k in m.exit_code_by_key}\n"
+        "detected = set(sys.argv[2].split(','))\n"
+        "diffs = {k: get_diff_for_mutant(k, path=sys.argv[1]) for k in m.exit_code_by_key\n"
+        "         if status[k] not in detected}  # a diff is only shown for what was missed\n"
         "print(json.dumps({'status': status, 'diffs': diffs}))\n"
     )
-    res = subprocess.run([sys.executable, "-c", helper, f"{PACKAGE}/{spec.path}"], cwd=folder,
+    res = subprocess.run([sys.executable, "-c", helper, f"{PACKAGE}/{spec.path}",
+                          ",".join(sorted(DETECTED))], cwd=folder,
                          capture_output=True, text=True, check=False)
     if res.returncode != 0:
         sys.exit(f"error: reading mutmut's results in {folder} failed:\n{res.stderr.strip()}")
