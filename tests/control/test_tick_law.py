@@ -419,3 +419,33 @@ def test_exactly_at_a_limit_is_inside(paper_protocol, what):
              "x_hi": (s.tip_pos, 0, 1e-9), "z_lo": (s.tip_pos, 2, -1e-9)}[what]
     nudge[0][nudge[1]] += nudge[2]
     assert Loop(p, reference(xd=s.tip_pos.copy())).tick(0, s) == C.STOPPING
+
+
+def test_one_tick_ramps(paper_protocol):
+    """A start ramp of one tick starts from nothing; a stop ramp of one tick is at the hold
+    in the tick after the stop."""
+    p = params(paper_protocol, P_START_TICKS=1.0)
+    s = state()
+    lp = Loop(p, reference())
+    lp.tick(0, s)
+    np.testing.assert_allclose(lp.tau, law(s, reference()[0], p, s.tip_rot, rho=0.0),
+                               rtol=1e-9, atol=1e-9)
+    p = params(paper_protocol, P_RAMP_TICKS=1.0, P_HOLD_TICKS=2.0, P_B_HOLD=40.0)
+    lp = Loop(p, reference(k=(800.0, 600.0, 1000.0), b=(30.0, 60.0, 45.0)))
+    lp.tick(0, s)
+    out = state(x=(0.3, -0.02, 0.03))
+    assert [lp.tick(k, out) for k in (1, 2, 3, 4)] == [C.STOPPING] * 3 + [C.DONE]
+    np.testing.assert_allclose(lp.log[2, C.L_XD:C.L_XD + 3], out.tip_pos)
+    np.testing.assert_allclose(lp.log[2, C.L_K:C.L_K + 3], K_MIN)
+    np.testing.assert_allclose(lp.log[2, C.L_B:C.L_B + 3], [40.0, 60.0, 45.0])
+
+
+def test_an_error_of_exactly_the_bound_is_not_recorded(paper_protocol):
+    p = params(paper_protocol)
+    s = state(x=(p[C.P_E_MAX], 0.0, 0.03))
+    lp = Loop(p, reference(xd=(0.0, 0.0, 0.03)))
+    lp.tick(0, s)
+    assert lp.events[sf.TRACKING_ERROR, sf.EV_COUNT] == 0
+    s = state(x=(p[C.P_E_MAX] * (1 + 1e-9), 0.0, 0.03))
+    lp.tick(1, s)
+    assert lp.events[sf.TRACKING_ERROR, sf.EV_COUNT] == 1
