@@ -32,9 +32,12 @@ def rotation(phi: np.ndarray) -> np.ndarray:
 
 def limits(q_lim: float = 1.0, dq_max: float = 2.0, tau_max=(87.0,) * 4 + (12.0,) * 3,
            dtau_max: float = 1000.0) -> JointLimits:
+    """Limits of the arm; its position-based velocity envelope (no offset, a deceleration of
+    10⁶ rad/s²) stays at dq_max until a few µrad from a position limit."""
     return JointLimits(q_min=np.full(N, -q_lim), q_max=np.full(N, q_lim),
                        dq_max=np.full(N, dq_max), tau_max=np.asarray(tau_max, dtype=float),
-                       dtau_max=np.full(N, dtau_max))
+                       dtau_max=np.full(N, dtau_max), dq_offset=np.zeros(N),
+                       dq_decel=np.full(N, 1e6))
 
 
 class AnalyticArm:
@@ -81,6 +84,7 @@ class AnalyticArm:
         s.coriolis[:] = self.c
         s.gravity[:] = self.g
         s.mass[:] = self.mass * np.eye(N)
+        s.elapsed[0] = self.dt  # the robot's clock: one period per tick, never a skipped one
         self._truth[6] = 1.0 if self.q[2] <= 0.0 else 0.0
 
     @property

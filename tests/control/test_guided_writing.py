@@ -152,10 +152,9 @@ def test_a_robot_that_cannot_start_returns_an_empty_writing(paper_protocol):
         def read(self):
             raise OSError("no connection")
 
-    g = run_guided_writing(Dead(dt=0.002), Reference(0.002, *[np.zeros((5, 3))] * 4,
-                                                      np.zeros(5)),
+    g = run_guided_writing(Dead(), Reference(0.001, *[np.zeros((5, 3))] * 4, np.zeros(5)),
                            settings=settings(paper_protocol))
-    assert g.dt == 0.002 and g.n == 0 and g.t.shape == (0,)
+    assert g.dt == 0.001 and g.n == 0 and g.t.shape == (0,)
     for name in ("x", "v", "x_d", "v_d", "stiffness", "damping", "force_est"):
         assert getattr(g, name).shape == (0, 3), name
     assert g.tau.shape == (0, 7) and g.pen_down.shape == (0,) and g.pen_down.dtype == bool

@@ -79,7 +79,7 @@ def expected_torque(g, ref, arm, st, stop_tick=None, unlimited=False):
     tau_max = np.minimum(st.safety.tau_max_nm, arm.limits.tau_max)
     g_comp = 0.0 if arm.gravity_compensated else arm.g
     stop = g.stop.tick if stop_tick is None and g.stop is not None else stop_tick
-    prev = np.zeros(7)
+    prev = np.zeros(7) if g.tau_start is None else g.tau_start.copy()  # what the arm applied
     out = np.empty((g.n, 7))
     for k in range(g.n):
         rho = smoothstep(k / start) if start > 0 else 1.0

@@ -57,6 +57,7 @@ def state(x=(0.006, -0.008, 0.03), phi=(0.0, 0.0, 0.0)) -> RobotState:
     s.gravity[:] = [0.0, -3.0, 0.5, 2.0, 0.1, 0.3, 0.0]
     s.mass[:] = M
     s.tau_J[:] = s.gravity + [0.2, -0.1, 0.4, 0.0, 0.1, -0.2, 0.05]
+    s.elapsed[0] = 0.001  # one period since the previous state
     return s
 
 
@@ -87,6 +88,12 @@ class Loop:
     def tick(self, k, s):
         return C.tick(k, s.buf, self.ref, self.p, self.mem, self.events, self.log, self.tau,
                       self.w)
+
+    def at(self, r):
+        """Make the next tick the robot's r-th (its clock ran r periods since tick 0)."""
+        if r > 0:
+            self.mem[C.M_CLOCK] = 1.0
+            self.mem[C.M_R] = r - 1
 
 
 def law(s, ref_row, p, rd, *, rho=1.0, add_g=False, ff=True, transparent=False):
@@ -186,6 +193,7 @@ def test_the_start_ramp(paper_protocol):
     for k in (0, 10, 30, 50, 99, 100, 150):
         u = min(k / 100, 1.0)
         lp = Loop(p, ref)
+        lp.at(k)
         lp.tick(k, s)
         want = law(s, ref[0], p, s.tip_rot, rho=u * u * (3 - 2 * u), add_g=True)
         np.testing.assert_allclose(lp.tau, want, rtol=1e-9, atol=1e-9)
@@ -332,8 +340,10 @@ def test_the_rate_limit_records_the_rate_asked_for(paper_protocol):
     s = state()
     lp.tick(0, s)
     asked = law(s, reference()[0], p, s.tip_rot)
-    np.testing.assert_allclose(lp.tau, np.clip(asked, -0.5, 0.5))
-    assert lp.events[sf.TORQUE_RATE, sf.EV_WORST] == pytest.approx(np.abs(asked).max() / 0.001)
+    start = s.tau_J - s.gravity  # the first command starts from what the arm applies
+    np.testing.assert_allclose(lp.tau, start + np.clip(asked - start, -0.5, 0.5))
+    assert lp.events[sf.TORQUE_RATE, sf.EV_WORST] == pytest.approx(
+        np.abs(asked - start).max() / 0.001)
     assert lp.events[sf.TORQUE_RATE, sf.EV_LIMIT] == p[C.P_DTAU_MAX]
     np.testing.assert_allclose(lp.mem[C.M_TAU_PREV:C.M_TAU_PREV + 7], lp.tau)
 
