@@ -273,3 +273,41 @@ def test_rule_table_is_consistent():
     assert {sf.RULES[c][1] for c in sf.RULES} == {"limit", "stop"}
     assert [sf.RULE_CODES[n] for n in ("torque_limit", "workspace", "hand_fault")] == \
         [sf.TORQUE_LIMIT, sf.WORKSPACE, sf.HAND_FAULT]
+
+
+# ----------------------------------------------------------------------------- the FR3's rules
+def test_events_are_dated_by_the_robots_clock():
+    """With the log's times (a skipped tick shows as a 2 ms step) an event is at its tick's
+    time; a tick past the log (a fault after the last row) falls back to k·T_s."""
+    t = sf.new_event_table()
+    sf.record(t, sf.TORQUE_RATE, 0, 1500.0, 1000.0)
+    sf.record(t, sf.TRACKING_ERROR, 2, 0.03, 0.02)
+    times = np.array([0.0, 0.002, 0.005])
+    events = sf.events_from_table(t, 0.001, sf.ROBOT_FAULT, 3, np.nan, np.nan, "", times)
+    assert [(e.rule, e.t) for e in events] == \
+        [("torque_rate", 0.0), ("tracking_error", 0.005), ("robot_fault", 0.003)]
+    shifted = sf.events_from_table(t, 0.001, -1, -1, np.nan, np.nan, "", times + 0.5)
+    assert [e.t for e in shifted] == [0.5, 0.505]
+
+
+def test_the_envelope_far_from_the_limits_is_exactly_the_constant_limit():
+    v_max = np.array([2.62, 2.62, 2.62, 2.62, 5.26, 4.18, 5.26])
+    dq_max = 0.8 * v_max
+    q = np.zeros(7)
+    dq = np.array([0.3, -0.7, 0.1, -1.9, 2.0, -0.4, 0.05])
+    r = sf.joint_velocity_envelope_ratio(q, dq, dq_max, v_max, np.zeros(7), np.full(7, 1e6),
+                                         np.full(7, -3.0), np.full(7, 3.0))
+    assert r == float(np.max(np.abs(dq) / dq_max))  # the same numbers as the constant rule
+
+
+def test_a_joint_at_its_limit_moving_on_is_far_over_the_envelope():
+    q_max = np.full(7, 2.0)
+    q = np.zeros(7)
+    q[2] = 2.0  # at the limit: the envelope there is 0
+    dq = np.zeros(7)
+    dq[2] = 0.25
+    args = (np.full(7, 2.0), np.full(7, 2.5), np.full(7, 0.3), np.full(7, 6.0),
+            np.full(7, -2.0), q_max)
+    assert sf.joint_velocity_envelope_ratio(q, dq, *args) == 0.25 * 1e12
+    dq[2] = -0.25  # moving away from it: the lower limit's envelope (4 rad away) applies
+    assert sf.joint_velocity_envelope_ratio(q, dq, *args) == pytest.approx(0.25 / 2.0)
