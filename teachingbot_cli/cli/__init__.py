@@ -31,6 +31,7 @@ COMMAND_MODULES = (
     "session",
     "analyze",
     "view",
+    "plan",
     "bench",
 )
 
