@@ -152,6 +152,9 @@ def register(root: typer.Typer) -> None:
         out: Annotated[Path, typer.Option(help="output folder (sessions go to OUT/<protocol>/<id>)")] = Path("runs"),
         jobs: Annotated[int, typer.Option(min=1, help="sessions run in parallel processes")] = 1,
         resume: Annotated[bool, typer.Option(help="continue interrupted sessions")] = False,
+        scheduler: Annotated[str | None, typer.Option(
+            help="run on Dask: tcp://HOST:8786 (a running cluster) or local[:N] (N worker "
+                 "processes started here); default: local processes (--jobs)")] = None,
         robot: Annotated[str | None, typer.Option(
             help="robot: sim (default), or franka:HOST for the FR3 (needs --lab)")] = None,
         lab: Annotated[Path | None, typer.Option(
@@ -181,9 +184,11 @@ def register(root: typer.Typer) -> None:
         )
 
         from teachingbot_cli.simulation import FACTORY, robot_factory
+        from teachingbot_cli.study.executors import check_scheduler
         from teachingbot_cli.study.protocol import load_protocol
         from teachingbot_cli.study.runner import plan_jobs, run_study
 
+        scheduler = check_scheduler(scheduler)
         paths = _participant_paths(participant, participants)
         robot_factory(load_protocol(protocol), robot, str(lab) if lab else None)  # checks only
         jobs_list = plan_jobs(protocol, paths, out, resume=resume, robot=robot,
@@ -198,7 +203,8 @@ def register(root: typer.Typer) -> None:
                 Progress(TextColumn("{task.description:<28}"), BarColumn(), MofNCompleteColumn(),
                          TimeElapsedColumn(), console=err_console, transient=True) as progress:
             view = _ProgressView(progress)
-            results = run_study(jobs_list, jobs, view, observer=live_view)
+            results = run_study(jobs_list, jobs, view, observer=live_view,
+                                scheduler=scheduler)
         wall = time.monotonic() - t0
         rows = [{"participant": r.participant, "status": r.status, "writings": r.writings,
                  "resumed_from": r.resumed, "seconds": round(r.seconds, 2),

@@ -120,13 +120,19 @@ def _worker(job: SessionJob) -> Any:
 
 def run_study(jobs_list: Sequence[SessionJob], jobs: int = 1,
               progress: Callable[[dict[str, Any]], None] | None = None,
-              observer=None) -> list[Any]:
+              observer=None, scheduler: str | None = None) -> list[Any]:
     """Run the sessions; ``progress`` receives the sessions' events (from every process).
     An ``observer`` follows the sessions in this process, one after the other (so not with
-    ``jobs > 1``)."""
+    ``jobs > 1``). ``scheduler`` (``tcp://HOST:8786``, ``local[:N]``) runs them on Dask instead
+    (:mod:`~teachingbot_cli.study.executors`)."""
     progress = progress or (lambda _e: None)
-    if observer is not None and jobs > 1:
-        raise TBError("a live view follows one session at a time: use --jobs 1")
+    if observer is not None and (jobs > 1 or scheduler):
+        raise TBError("a live view follows one session at a time in this process: use --jobs 1 "
+                      "and no --scheduler")
+    if scheduler:
+        from teachingbot_cli.study.executors import run_dask
+
+        return run_dask(jobs_list, scheduler, progress)
     one_blas_thread()  # in this process, and inherited by spawned workers
     if jobs <= 1 or len(jobs_list) <= 1:
         return [run_session(job, progress, observer) for job in jobs_list]
