@@ -135,3 +135,16 @@ def human_parts(participant, protocol, kind: str, robot: str | None, operator=No
     else:
         raise TBError(f"--capture {kind!r}: use simulated, prompt, folder:DIR or robot-path")
     return ParticipantParts(source, None, factory, op)
+
+
+def check_participant(participant_path, population_path) -> None:
+    """Validate a simulated participant's learner parameters (the population's level merged with
+    its ``[learner]`` table) without building the learner: a one-line ``ConfigError`` names the
+    file and key. Sweeps call it on every variant's files before anything runs."""
+    from teachingbot_cli.learner.config import params_for
+    from teachingbot_cli.study.participants import load_participant
+
+    participant = load_participant(participant_path, warn=False)
+    if participant.kind == "simulated":
+        params_for(participant.level, population_path, participant.learner,
+                   source=participant.path)

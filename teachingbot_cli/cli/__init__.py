@@ -32,6 +32,7 @@ COMMAND_MODULES = (
     "analyze",
     "view",
     "plan",
+    "sweep",
     "bench",
 )
 
