@@ -101,11 +101,9 @@ def register(root: typer.Typer) -> None:
             raise TBError(f"--write-doc: {spec} names no document ([sweep] document = "
                           "\"TEMPLATE.md.in\")")
         if dry_run:
-            from teachingbot_cli.study.sweep import replicate_inputs
+            from teachingbot_cli.study.sweep import validate_sweep
 
-            for v in sweep.variants:
-                for r in range(sweep.info.replicates):
-                    replicate_inputs(sweep, v, r)
+            validate_sweep(sweep, check_participant)
             rows = [{"variant": v.name, "overrides": v.swept, "values": v.values}
                     for v in sweep.variants]
             if json_out:

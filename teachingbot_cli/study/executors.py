@@ -312,7 +312,7 @@ def iter_dask(jobs_list: Sequence[Any], scheduler: str, progress: Progress,
                     ev = events.get_nowait()
                 except queue_mod.Empty:
                     return
-                progress({k: v for k, v in ev.items() if k != "worker_pid"})
+                progress(ev)  # with the worker's ``worker_pid``
 
         pending = set(futures)
         while pending:

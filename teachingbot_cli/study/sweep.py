@@ -383,7 +383,7 @@ def _check_population_key(population: dict[str, Any], rest: str, key: str, where
                     if get_dotted(population.get(lv, {}), ".".join(parts[1:])) is not None]
         if shadowed:
             raise ConfigError(f"{where}: {key}: the population sets {'.'.join(parts[1:])} per "
-                              f"level ({', '.join(shadowed)}), so [all] would change nothing "
+                              f"level ({', '.join(shadowed)}), so the all table would change nothing "
                               f"there; use population.{shadowed[0]}.{'.'.join(parts[1:])} or "
                               f"learner.{'.'.join(parts[1:])} (every participant)")
 
@@ -434,6 +434,41 @@ def analysis_done(folder: Path) -> bool:
     return (folder / ANALYSIS_DIR / "results.json").is_file()
 
 
+def check_inputs(folder: Path, check: Callable[[Path, Path], None] | None, where: str) -> None:
+    """The participant factory's check of every participant file of a replicate's inputs."""
+    if check is None:
+        return
+    people = Path(folder) / "participants"
+    for p in sorted(people.glob("*.toml")):
+        if p.name == "population.toml":
+            continue
+        try:
+            check(p, people / "population.toml")
+        except ConfigError as e:
+            # name the generated files by what they are, not by where they were written
+            text = str(e).replace(f"{people}{os.sep}population.toml", "population")
+            text = text.replace(f"{people}{os.sep}", "participant ")
+            raise ConfigError(f"{where}: {text.replace('[', '').replace(']', '')}") from None
+
+
+def validate_sweep(sweep: Sweep, check: Callable[[Path, Path], None] | None = None) -> int:
+    """Build and check every variant's files without running anything (``--dry-run``);
+    returns how many studies the sweep holds."""
+    import tempfile
+
+    n = 0
+    with tempfile.TemporaryDirectory(prefix="tb-sweep-check-") as tmp:
+        for v in sweep.variants:
+            for r in range(sweep.info.replicates):
+                inputs = replicate_inputs(sweep, v, r)
+                folder = Path(tmp) / v.name / f"r{r}"
+                for name, text in inputs.texts().items():
+                    atomic_write_text(folder / name, text)
+                check_inputs(folder, check, f"{sweep.path}: variant {v.name}")
+                n += 1
+    return n
+
+
 def prepare(sweep: Sweep, out: Path, *, factory: str,
             check: Callable[[Path, Path], None] | None = None) -> list[ReplicateWork]:
     """Validate every variant, write its inputs, and list the sessions still to run."""
@@ -443,10 +478,9 @@ def prepare(sweep: Sweep, out: Path, *, factory: str,
     from teachingbot_cli.study.session import session_folder, writings_per_character
 
     out = Path(out)
-    all_inputs = {}
-    for v in sweep.variants:
-        for r in range(sweep.info.replicates):
-            all_inputs[(v.name, r)] = replicate_inputs(sweep, v, r)  # every problem up front
+    validate_sweep(sweep, check)  # every problem of every variant before anything is written
+    all_inputs = {(v.name, r): replicate_inputs(sweep, v, r)
+                  for v in sweep.variants for r in range(sweep.info.replicates)}
     spec_copy = out / "spec.toml"
     out.mkdir(parents=True, exist_ok=True)
     if spec_copy.is_file() and spec_copy.read_text(encoding="utf-8") != sweep.text:
@@ -465,12 +499,6 @@ def prepare(sweep: Sweep, out: Path, *, factory: str,
             inp = folder / INPUTS_DIR
             paths = sorted((inp / "participants").glob("*.toml"))
             paths = [p for p in paths if p.name != "population.toml"]
-            if check is not None:
-                for p in paths:
-                    try:
-                        check(p, inp / "participants" / "population.toml")
-                    except ConfigError as e:
-                        raise ConfigError(f"{sweep.path}: variant {v.name}: {e}") from None
             protocol = load_protocol(inp / "protocol.toml")
             n_writings = len(protocol.characters.set) * writings_per_character(protocol)
             jobs = plan_jobs(inp / "protocol.toml", paths, folder, resume=True, robot="sim",
