@@ -103,7 +103,7 @@ def register(root: typer.Typer) -> None:
         if dry_run:
             from teachingbot_cli.study.sweep import validate_sweep
 
-            validate_sweep(sweep, check_participant)
+            validate_sweep(sweep, check_participant, FACTORY)
             rows = [{"variant": v.name, "overrides": v.swept, "values": v.values}
                     for v in sweep.variants]
             if json_out:

@@ -201,14 +201,14 @@ def load_sweep(path: str | os.PathLike[str]) -> Sweep:
             raise ConfigError(f"{path}: grid.{key} = {values!r}: give a non-empty list of values")
     listed = raw.get("variant", [])
     if not isinstance(listed, list) or not all(isinstance(v, dict) for v in listed):
-        raise ConfigError(f"{path}: variant: use [[variant]] tables")
+        raise ConfigError(f"{path}: variant: use one table per variant (double brackets)")
     named: list[tuple[str, dict[str, Any]]] = []
     for i, v in enumerate(listed):
         over = flatten(v)
         name = over.pop("name", None)
         if not isinstance(name, str) or not re.match(NAME, name) or len(name) > 64:
-            raise ConfigError(f"{path}: variant {i + 1}: name = {name!r}: give each [[variant]] "
-                              "a name of letters, digits, - _ . (at most 64)")
+            raise ConfigError(f"{path}: variant {i + 1}: name = {name!r}: give each variant a "
+                              "name of letters, digits, - _ . (at most 64)")
         named.append((name, over))
     if not named:
         named = [("base", {})] if not grid else [("", {})]
@@ -451,10 +451,14 @@ def check_inputs(folder: Path, check: Callable[[Path, Path], None] | None, where
             raise ConfigError(f"{where}: {text.replace('[', '').replace(']', '')}") from None
 
 
-def validate_sweep(sweep: Sweep, check: Callable[[Path, Path], None] | None = None) -> int:
-    """Build and check every variant's files without running anything (``--dry-run``);
+def validate_sweep(sweep: Sweep, check: Callable[[Path, Path], None] | None = None,
+                   factory: str = "") -> int:
+    """Build and check every variant's files without running anything (``--dry-run``): each
+    participant by ``check``, each study as the runner plans it (methods, stroke-count groups);
     returns how many studies the sweep holds."""
     import tempfile
+
+    from teachingbot_cli.study.runner import plan_jobs
 
     n = 0
     with tempfile.TemporaryDirectory(prefix="tb-sweep-check-") as tmp:
@@ -464,7 +468,15 @@ def validate_sweep(sweep: Sweep, check: Callable[[Path, Path], None] | None = No
                 folder = Path(tmp) / v.name / f"r{r}"
                 for name, text in inputs.texts().items():
                     atomic_write_text(folder / name, text)
-                check_inputs(folder, check, f"{sweep.path}: variant {v.name}")
+                where = f"{sweep.path}: variant {v.name}"
+                check_inputs(folder, check, where)
+                people = [p for p in sorted((folder / "participants").glob("*.toml"))
+                          if p.name != "population.toml"]
+                try:
+                    plan_jobs(folder / "protocol.toml", people, folder / "out", resume=True,
+                              robot="sim", capture=None, factory=factory)
+                except TBError as e:
+                    raise type(e)(f"{where}: {e}") from None
                 n += 1
     return n
 
@@ -478,7 +490,7 @@ def prepare(sweep: Sweep, out: Path, *, factory: str,
     from teachingbot_cli.study.session import session_folder, writings_per_character
 
     out = Path(out)
-    validate_sweep(sweep, check)  # every problem of every variant before anything is written
+    validate_sweep(sweep, check, factory)  # every problem of every variant before anything is written
     all_inputs = {(v.name, r): replicate_inputs(sweep, v, r)
                   for v in sweep.variants for r in range(sweep.info.replicates)}
     spec_copy = out / "spec.toml"
