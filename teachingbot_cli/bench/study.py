@@ -1,7 +1,7 @@
 """The study's own speed: the paper protocol for one participant and for fifteen.
 
 - ``one_participant_s``: a fresh paper-protocol session of one simulated participant (P1-1) in
-  a fresh process with one BLAS thread, as ``tb session run`` would run it (goal ≤ 30 s), with
+  a fresh process with one BLAS thread, as ``tb session run`` would run it (goal ≤ 15 s), with
   the share of the simulated time (guided writings) and the real-time factor of the whole
   session; the best of ``repeats`` runs (the machine's load moves single runs by ±2 s), each
   run's time listed. ``quick`` runs the quick protocol instead, once. A fresh process matters:
@@ -21,7 +21,7 @@ from typing import Any
 
 from teachingbot_cli.paths import PARTICIPANTS_DIR, PROTOCOLS_DIR
 
-ONE_TARGET_S = 30.0
+ONE_TARGET_S = 15.0
 FIFTEEN_TARGET_S = 300.0
 
 

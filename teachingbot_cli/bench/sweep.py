@@ -1,0 +1,90 @@
+"""A sweep's throughput: the same small sweep with ``--jobs 2`` (local processes) and on a local
+Dask cluster of two worker processes, in one run so that the machine's load hits both alike.
+
+The sweep: the quick protocol's six characters (``quick``: three one-stroke characters), two
+variants (σ_V), four participants (P0-1, P1-1, P2-1, P0-2) — eight sessions. Measured: wall time
+of ``run_sweep`` (sessions, their analyses and the sweep's outputs; the Dask figure includes
+starting and stopping the cluster) and sessions per minute; ``dask_over_local`` is the ratio of
+the wall times (goal: within 10 %, i.e. ≤ 1.10). The order of the two runs alternates between
+repeats, and the best of each is kept.
+"""
+
+from __future__ import annotations
+
+import shutil
+import tempfile
+import time
+from pathlib import Path
+from typing import Any
+
+from teachingbot_cli.paths import PARTICIPANTS_DIR, PROTOCOLS_DIR
+
+PEOPLE = ("P0-1", "P1-1", "P2-1", "P0-2")
+GOAL_RATIO = 1.10
+
+SPEC = """[sweep]
+name = "bench"
+protocol = "{protocol}"
+participants = "people"
+replicates = 1
+seed = 3
+{base}
+[grid]
+"gp.sigma_v" = [5e-6, 2e-3]
+"""
+
+
+def _spec(folder: Path, quick: bool) -> Path:
+    people = folder / "people"
+    people.mkdir(parents=True)
+    for pid in PEOPLE[:2] if quick else PEOPLE:
+        shutil.copy(PARTICIPANTS_DIR / f"{pid}.toml", people)
+    base = '[base]\n"characters.set" = ["一", "乙", "丨"]\n' if quick else ""
+    spec = folder / "spec.toml"
+    spec.write_text(SPEC.format(protocol=(PROTOCOLS_DIR / "quick.toml").as_posix(), base=base),
+                    encoding="utf-8")
+    return spec
+
+
+def _timed(sweep, out: Path, **how) -> float:
+    from teachingbot_cli.simulation import FACTORY, check_participant
+    from teachingbot_cli.study.sweep import run_sweep
+
+    t0 = time.perf_counter()
+    run_sweep(sweep, out, factory=FACTORY, check=check_participant, **how)
+    return time.perf_counter() - t0
+
+
+def run(quick: bool) -> dict[str, Any]:
+    try:
+        import distributed  # noqa: F401
+    except ImportError:
+        return {"skipped": "needs the [cluster] extra (dask[distributed])"}
+    from teachingbot_cli.study.runner import one_blas_thread
+    from teachingbot_cli.study.sweep import load_sweep
+
+    one_blas_thread()
+    repeats = 1 if quick else 2
+    local, dask = [], []
+    with tempfile.TemporaryDirectory(prefix="tb-bench-sweep-") as tmp:
+        root = Path(tmp)
+        sweep = load_sweep(_spec(root, quick))
+        sessions = len(sweep.variants) * len(list((root / "people").glob("*.toml")))
+        for i in range(repeats):
+            order = (("local", {"jobs": 2}), ("dask", {"scheduler": "local:2"}))
+            for name, how in order if i % 2 == 0 else order[::-1]:
+                out = root / f"{name}-{i}"
+                (local if name == "local" else dask).append(round(_timed(sweep, out, **how), 2))
+                shutil.rmtree(out)
+    best_local, best_dask = min(local), min(dask)
+    return {
+        "sessions": sessions,
+        "jobs2_s": best_local,
+        "dask_local2_s": best_dask,
+        "jobs2_runs_s": local,
+        "dask_local2_runs_s": dask,
+        "jobs2_sessions_per_min": round(60 * sessions / best_local, 2),
+        "dask_local2_sessions_per_min": round(60 * sessions / best_dask, 2),
+        "dask_over_local": round(best_dask / best_local, 3),
+        "goal_ratio": GOAL_RATIO,
+    }
