@@ -8,7 +8,7 @@ RUNS   ?= runs
 JOBS   ?= 2
 MODULE ?=
 
-.PHONY: all setup data run test test-slow bench mutate lint clean distclean
+.PHONY: all setup data run test test-slow bench consistency mutate lint clean distclean
 
 all: test
 
@@ -42,6 +42,10 @@ test-slow: setup data
 bench:
 	@$(MAKE) --no-print-directory setup data 1>&2
 	@$(BIN)/tb bench
+
+## consistency: the sweep behind docs/consistency.md (~50 paper sessions' worth of CPU), then the page
+consistency: setup data
+	$(BIN)/tb sweep protocols/sweeps/consistency.toml --out $(RUNS)/consistency --jobs $(JOBS) --write-doc docs/consistency.md
 
 ## mutate: mutation testing (mutmut) of every configured module, or of MODULE=control/safety.py
 ## (docs/mutation.md); scores in out/mutation/scores.json. Not part of `make test`.
