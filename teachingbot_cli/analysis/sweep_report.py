@@ -226,7 +226,7 @@ def metric_figures(sweep, summary: list[dict[str, Any]], out: Path) -> list[str]
             numeric = _numeric(all_vals)
             cats = list(dict.fromkeys(str(x) for x in all_vals))
 
-            def xpos(val: Any) -> float:
+            def xpos(val: Any, numeric: bool = numeric, cats: list[str] = cats) -> float:
                 return float(val) if numeric else float(cats.index(str(val)))
 
             fig, ax = plt.subplots(figsize=(5.2, 3.4))
@@ -306,7 +306,7 @@ def render_html(sweep, summary: list[dict[str, Any]], figures: list[str], fig_di
     parts.append(_table(["variant", "overrides"], vrows, left=2))
     by = {(r["variant"], r["kind"], r["term"], r["metric"]): r for r in summary}
     methods = list(dict.fromkeys(r["term"] for r in summary if r["kind"] == "method"))
-    for metric, unit in METRICS:
+    for metric, _unit in METRICS:
         rows = []
         for v in sweep.variants:
             cells = []
@@ -415,12 +415,13 @@ def render_document(text: str, sweep, summary: list[dict[str, Any]], blocks: dic
     """Fill a Markdown template's placeholders from the summary:
 
     - ``{{ value VARIANT TERM METRIC FIELD [FORMAT] }}`` — one number; TERM is a method or
-      ``A-B`` (a contrast), FIELD a summary column (mean, sd, ci_low, p, d_z, …), FORMAT a
+      ``A-B`` (a contrast, either way round: B-A flips the signs), FIELD a summary column (mean, sd, ci_low, p, d_z, …), FORMAT a
       Python format (default ``.1f``; ``p`` prints ``< 0.001`` or three decimals);
     - ``{{ pm VARIANT METHOD METRIC }}`` — ``mean ± SD`` (one decimal; two for the force);
     - ``{{ table3 VARIANT }}`` — the methods' rows (M1, M2, force: mean ± SD, cells);
     - ``{{ tests VARIANT }}`` — the paired tests' rows (metric, A − B, mean diff, p, d_z);
     - ``{{ compare VARIANT... }}`` — M1 / M2 of every method for each variant named (rows);
+    - ``{{ paper METHOD METRIC }}`` — the paper's Table III value (``analysis.paper``);
     - ``{{ block NAME }}`` — text the caller computed (e.g. a model's steady state).
 
     An unknown variant, term or field is a one-line error naming the template and placeholder.
@@ -430,6 +431,15 @@ def render_document(text: str, sweep, summary: list[dict[str, Any]], blocks: dic
 
     def row(variant: str, term: str, metric: str, ph: str) -> dict[str, Any]:
         r = by.get((variant, term, metric))
+        if r is None and "-" in term:  # a contrast named the other way round: B − A
+            a, _, b = term.partition("-")
+            other = by.get((variant, f"{b}-{a}", metric))
+            if other is not None:
+                r = {**other, "term": f"{a} − {b}", "a": a, "b": b,
+                     "mean": -other["mean"], "d_z": -other["d_z"],
+                     "ci_low": -other["ci_high"], "ci_high": -other["ci_low"]}
+                if "t" in other:
+                    r["t"] = -other["t"]
         if r is None:
             known = sorted({k[0] for k in by})
             raise DataError(f"{where}: {{{{ {ph} }}}}: no result for variant {variant!r}, "
@@ -493,14 +503,20 @@ def render_document(text: str, sweep, summary: list[dict[str, Any]], blocks: dic
                     row(variant, methods[0] if methods else "?", "m1", ph)
                 lines.append(f"| {variant} | " + " | ".join(cells) + " |")
             return "\n".join(lines)
-        if kind == "methods" and not args:
-            return " | ".join(f"{m} M1 / M2 %" for m in methods)
+        if kind == "paper" and len(args) == 2:
+            from teachingbot_cli.analysis.paper import TABLE3
+
+            ref = (TABLE3.get(args[0]) or {}).get(args[1])
+            if ref is None:
+                raise DataError(f"{where}: {{{{ {ph} }}}}: the paper has no {args[1]} for "
+                                f"{args[0]} (methods: {', '.join(TABLE3)})")
+            return f"{ref[0]:.2f} ± {ref[1]:.2f}"
         if kind == "block" and len(args) == 1:
             if args[0] not in blocks:
                 raise DataError(f"{where}: {{{{ {ph} }}}}: no block {args[0]!r} (blocks: "
                                 f"{', '.join(sorted(blocks)) or 'none'})")
             return blocks[args[0]]
         raise DataError(f"{where}: {{{{ {ph} }}}}: unknown placeholder (value, pm, table3, "
-                        "tests, compare, methods, block)")
+                        "tests, compare, paper, block)")
 
     return _PLACEHOLDER.sub(sub, text)

@@ -62,6 +62,25 @@ def _steady_block() -> str:
     return "\n".join(lines)
 
 
+def _steady_gain(passive_share: float | None) -> str:
+    """The most a stiffness in [200, 800] N/m teaches per writing relative to K_max = 1200 N/m,
+    over disagreements of 1-15 mm and the three levels (``learner.steady``)."""
+    import numpy as np
+
+    from teachingbot_cli.learner.config import default_population, params_for
+    from teachingbot_cli.learner.steady import steady_state
+
+    over = None if passive_share is None else {"learning": {"passive_share": passive_share}}
+    best = 0.0
+    for level in (0, 1, 2):
+        p = params_for(level, default_population(), over)
+        for d in np.arange(1.0, 15.5, 0.5) * 1e-3:
+            top = steady_state(d, 1200.0, p).learning
+            best = max(best, *(steady_state(d, k, p).learning / top
+                               for k in (200.0, 300.0, 400.0, 600.0, 800.0)))
+    return f"{best:.2f}"
+
+
 def register(root: typer.Typer) -> None:
     @root.command("sweep")
     def sweep_cmd(
@@ -118,6 +137,8 @@ def register(root: typer.Typer) -> None:
         blocks = {}
         if sweep.info.document:
             blocks["steady"] = _steady_block()
+            blocks["steady_gain"] = _steady_gain(None)
+            blocks["steady_gain_passive_0.1"] = _steady_gain(0.1)
         t0 = time.monotonic()
         with Progress(TextColumn("{task.description:<34}"), BarColumn(), MofNCompleteColumn(),
                       TimeElapsedColumn(), console=err_console, transient=True) as progress:

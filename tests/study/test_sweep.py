@@ -250,3 +250,34 @@ def test_the_consistency_spec_is_valid(tb):
     assert res.exit_code == 0, res.stderr
     names = [v["variant"] for v in json.loads(res.stdout)["variants"]]
     assert names[0] == "baseline" and len(names) == len(set(names)) >= 5
+
+
+def test_the_consistency_template_fills_from_its_sweep():
+    """Every placeholder of docs/consistency.md.in names a variant, term and field the
+    consistency sweep produces (checked on a summary of that shape, without running it)."""
+    import itertools
+
+    from teachingbot_cli.analysis.sweep_report import render_document
+
+    sweep = load_sweep(ROOT / "protocols/sweeps/consistency.toml")
+    summary = []
+    for i, v in enumerate(sweep.variants):
+        methods = v.overrides.get("study.methods", ["TeachingBot", "FC", "RGW"])
+        guided = [m for m in methods if m != "FC"]
+        for metric in ("m1", "m2", "force"):
+            have = guided if metric == "force" else methods
+            for m in have:
+                summary.append({"variant": v.name, "kind": "method", "term": m, "a": m, "b": "",
+                                "metric": metric, "n": 75.0, "mean": 10.0 + i, "sd": 2.0,
+                                "ci_low": 9.0, "ci_high": 11.0, "p": float("nan"),
+                                "p_holm": float("nan"), "d_z": float("nan")})
+            for a, b in itertools.combinations(have, 2):
+                summary.append({"variant": v.name, "kind": "contrast", "term": f"{a} − {b}",
+                                "a": a, "b": b, "metric": metric, "n": 15.0, "mean": 1.5,
+                                "sd": 3.0, "ci_low": 0.1, "ci_high": 2.9, "p": 0.0004,
+                                "p_holm": 0.001, "d_z": 0.5})
+    blocks = {"steady": "| 0 | 3 mm | 1 | 1 | 1 | 1 |", "steady_gain": "1.1",
+              "steady_gain_passive_0.1": "2.4"}
+    text = (ROOT / "docs/consistency.md.in").read_text(encoding="utf-8")
+    page = render_document(text, sweep, summary, blocks, where="consistency.md.in")
+    assert "{{" not in page and "< 0.001" in page and "+1.5" in page
