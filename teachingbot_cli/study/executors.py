@@ -323,7 +323,7 @@ def iter_dask(jobs_list: Sequence[Any], scheduler: str, progress: Progress,
                 continue
             for f in batch:
                 pending.discard(f)
-                i = futures[f]
+                i = futures.pop(f)
                 try:
                     out = f.result()
                 except TBError:
@@ -333,6 +333,8 @@ def iter_dask(jobs_list: Sequence[Any], scheduler: str, progress: Progress,
                 job = jobs_list[i]
                 target = Path(job.out) / portables[i].rel_folder
                 write_folder(target, out["files"])
+                f.release()  # the cluster may forget the session's files now
+                del out
                 drain()
                 yield i, replace(out["result"], folder=target)
         drain()
