@@ -254,7 +254,8 @@ def metric_figures(sweep, summary: list[dict[str, Any]], out: Path) -> list[str]
                 if min(pos) > 0 and max(pos) / min(pos) >= 100:
                     ax.set_xscale("log")
             else:
-                ax.set_xticks(range(len(cats)), cats)
+                ax.set_xticks(range(len(cats)), [_tick(c) for c in cats], rotation=15,
+                              ha="right")
             ax.set_xlabel(key)
             ax.set_ylabel(METRIC_LABEL[metric])
             ax.axhline(0, color="black", linewidth=0.5)
@@ -265,6 +266,14 @@ def metric_figures(sweep, summary: list[dict[str, Any]], out: Path) -> list[str]
             plt.close(fig)
             names.append(name)
     return names
+
+
+def _tick(text: str, limit: int = 24) -> str:
+    """A category label: characters as glyphs if a CJK font is installed (else U+XXXX), short."""
+    from teachingbot_cli.analysis.figures import char_label
+
+    text = char_label(text.replace("'", "").replace("[", "").replace("]", "").replace(",", ""))
+    return text if len(text) <= limit else text[: limit - 1] + "…"
 
 
 # ---------------------------------------------------------------------------------------------
