@@ -333,10 +333,11 @@ def iter_dask(jobs_list: Sequence[Any], scheduler: str, progress: Progress,
                 job = jobs_list[i]
                 target = Path(job.out) / portables[i].rel_folder
                 write_folder(target, out["files"])
+                result = replace(out["result"], folder=target)
                 f.release()  # the cluster may forget the session's files now
                 del out
                 drain()
-                yield i, replace(out["result"], folder=target)
+                yield i, result
         drain()
     finally:
         try:
