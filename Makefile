@@ -43,7 +43,7 @@ bench:
 	@$(MAKE) --no-print-directory setup data 1>&2
 	@$(BIN)/tb bench
 
-## consistency: the sweep behind docs/consistency.md (~50 paper sessions' worth of CPU), then the page
+## consistency: the sweep behind docs/consistency.md (~30 paper sessions' worth of CPU), then the page
 consistency: setup data
 	$(BIN)/tb sweep protocols/sweeps/consistency.toml --out $(RUNS)/consistency --jobs $(JOBS) --write-doc docs/consistency.md
 
