@@ -244,10 +244,10 @@ def metric_figures(sweep, summary: list[dict[str, Any]], out: Path) -> list[str]
                             else 0 for p in pts],
                            [p[1]["ci_high"] - p[1]["mean"] if math.isfinite(p[1]["ci_high"])
                             else 0 for p in pts]]
-                    ax.errorbar(xs, ys, yerr=err, fmt="o-" if len(lines[0]) > 1 and
-                                lines != [variants] else "o", capsize=2.5,
+                    joined = len(lines[0]) > 1 and lines != [variants]
+                    ax.errorbar(xs, ys, yerr=err, fmt="o", capsize=2.5,
                                 color=colour(m, methods), markersize=4,
-                                linestyle=["-", "--", ":", "-."][gi % 4],
+                                linestyle=["-", "--", ":", "-."][gi % 4] if joined else "none",
                                 label=m + (f" ({label_rest})" if label_rest else ""))
             if numeric:
                 pos = [float(x) for x in all_vals]
