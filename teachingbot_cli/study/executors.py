@@ -10,8 +10,9 @@ yield ``(index, SessionResult)`` as sessions finish, forwarding the sessions' pr
   package and the character data (``tb data fetch`` or ``TB_CHARACTER_DATA``): each task carries
   the *contents* of its protocol, participant and population files and of whatever the session
   folder already holds (a ``--resume``), runs the session in a temporary folder on the worker
-  and sends the session's files back; the client writes them into the output folder in one
-  step (a folder is either absent, its earlier state, or the finished session). A worker that
+  and sends the session's files back; the client holds the session's lock
+  (:mod:`~teachingbot_cli.study.lock`) while the task runs and writes the files into the output
+  folder in one step (a folder is either absent, its earlier state, or the finished session). A worker that
   dies loses only the session it was running: the scheduler runs that task again on another
   worker from the same inputs, and since a simulated session is a pure function of its files
   and seeds (simulated clock, derived random streams), the re-run gives the same files.
@@ -33,6 +34,7 @@ from pathlib import Path
 from typing import Any
 
 from teachingbot_cli.errors import TBError
+from teachingbot_cli.study.lock import LOCK_NAME
 
 Progress = Callable[[dict[str, Any]], None]
 LOCAL = "local"
@@ -163,7 +165,7 @@ def portable(job, topic: str) -> PortableJob:
     existing: dict[str, bytes] = {}
     if job.resume and folder.is_dir():
         existing = {f.relative_to(folder).as_posix(): f.read_bytes()
-                    for f in sorted(folder.rglob("*")) if f.is_file()}
+                    for f in sorted(folder.rglob("*")) if f.is_file() and f.name != LOCK_NAME}
     rel = folder.relative_to(Path(job.out)).as_posix()
     return PortableJob(tomli_w.dumps(resolved), ppath.read_text(encoding="utf-8"), ppath.name,
                        pop.read_text(encoding="utf-8") if pop else None, existing, rel, job, topic)
@@ -219,12 +221,13 @@ def run_portable(pj: PortableJob) -> dict[str, Any]:
             progress({"kind": "error", "participant": ppath.stem, "message": str(e)})
             raise
         files = {f.relative_to(folder).as_posix(): f.read_bytes()
-                 for f in sorted(folder.rglob("*")) if f.is_file()}
+                 for f in sorted(folder.rglob("*")) if f.is_file() and f.name != LOCK_NAME}
         return {"result": result, "files": files, "worker_pid": pid}
 
 
 def write_folder(target: Path, files: dict[str, bytes]) -> None:
-    """Put a session's files at ``target`` in one step: written beside it, then swapped in."""
+    """Put a session's files at ``target`` in one step: written beside it, then swapped in. The
+    session lock the client holds on ``target`` moves with it (same file, same lock)."""
     target = Path(target)
     target.parent.mkdir(parents=True, exist_ok=True)
     staging = target.with_name(f".{target.name}.incoming-{uuid.uuid4().hex[:8]}")
@@ -234,6 +237,9 @@ def write_folder(target: Path, files: dict[str, bytes]) -> None:
             f = staging / name
             f.parent.mkdir(parents=True, exist_ok=True)
             f.write_bytes(data)
+        lock = target / LOCK_NAME
+        if lock.exists():
+            lock.rename(staging / LOCK_NAME)
         old = None
         if target.exists():
             old = target.with_name(f".{target.name}.old-{uuid.uuid4().hex[:8]}")
@@ -291,10 +297,25 @@ def iter_dask(jobs_list: Sequence[Any], scheduler: str, progress: Progress,
         return
     topic = f"teachingbot-progress-{uuid.uuid4().hex[:12]}"
     portables = [portable(j, topic) for j in jobs_list]  # file problems before anything runs
+    from teachingbot_cli.study.lock import SessionLock
+
+    locks: dict[int, SessionLock] = {}
+    try:  # this process is the sessions' runner of record: it holds their locks meanwhile
+        for i, (j, pj) in enumerate(zip(jobs_list, portables, strict=True)):
+            locks[i] = SessionLock(Path(j.out) / pj.rel_folder).acquire()
+    except BaseException:
+        for lock in locks.values():
+            lock.release()
+        raise
     owned = cluster is None
     cluster = cluster or DaskCluster(scheduler)
     if owned:
-        cluster.__enter__()
+        try:
+            cluster.__enter__()
+        except BaseException:
+            for lock in locks.values():
+                lock.release()
+            raise
     events: queue_mod.Queue = queue_mod.Queue()
     try:
         distributed = _dask()
@@ -333,6 +354,7 @@ def iter_dask(jobs_list: Sequence[Any], scheduler: str, progress: Progress,
                 job = jobs_list[i]
                 target = Path(job.out) / portables[i].rel_folder
                 write_folder(target, out["files"])
+                locks.pop(i).release()
                 result = replace(out["result"], folder=target)
                 f.release()  # the cluster may forget the session's files now
                 del out
@@ -340,6 +362,8 @@ def iter_dask(jobs_list: Sequence[Any], scheduler: str, progress: Progress,
                 yield i, result
         drain()
     finally:
+        for lock in locks.values():
+            lock.release()
         try:
             cluster.client.unsubscribe_topic(topic)
         except Exception:

@@ -42,7 +42,7 @@ def test_a_person_is_not_sent_to_a_cluster(tb, tmp_path, tiny_protocol_path):
     pytest.importorskip("distributed", reason="needs the [cluster] extra (in [dev])")
     person = tmp_path / "people" / "H1-1.toml"
     person.parent.mkdir()
-    person.write_text('id = "H1-1"\nlevel = 1\nkind = "human"\n', encoding="utf-8")
+    person.write_text('id = "H1-1"\nlevel = 1\nkind = "human"\nslot = 0\n', encoding="utf-8")
     res = tb("session", "run", "--protocol", str(tiny_protocol_path), "--participant",
              str(person), "--capture", "prompt", "--out", str(tmp_path / "o"),
              "--scheduler", "local:1")

@@ -91,13 +91,16 @@ def sweeps(tmp_path_factory, tiny_protocol_path):
 
 def tree(folder: Path) -> dict[str, str]:
     """Every file under ``folder``: its SHA-256, or for session manifests the digest of the
-    manifest without its wall-clock fields."""
+    manifest without its wall-clock fields; a session lock only by its name (it records the
+    runner — pid, host, start time — not the session)."""
     out = {}
     for f in sorted(folder.rglob("*")):
         if not f.is_file():
             continue
         rel = f.relative_to(folder).as_posix()
-        if f.name == "manifest.json":
+        if f.name == "session.lock":
+            out[rel] = "lock"
+        elif f.name == "manifest.json":
             out[rel] = hashlib.sha256(json.dumps(_no_clock(json.loads(f.read_text("utf-8"))),
                                                  sort_keys=True).encode()).hexdigest()
         else:
