@@ -81,7 +81,7 @@ def char_slug(char: str) -> str:
 def _style(plt, chars: str = "") -> None:
     """The figures' look; text in DejaVu Sans, with the characters ``chars`` drawn from the
     character data's outlines (or an installed CJK font when the data is not at hand)."""
-    from teachingbot_cli.analysis.glyphs import glyph_family
+    from teachingbot_cli.characters.glyphs import glyph_family
 
     plt.rcParams.update({"font.size": 9, "axes.spines.top": False, "axes.spines.right": False,
                          "savefig.dpi": 130, "figure.dpi": 100, "font.family": ["sans-serif"]})

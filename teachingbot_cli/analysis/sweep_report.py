@@ -269,7 +269,7 @@ def metric_figures(sweep, summary: list[dict[str, Any]], out: Path) -> list[str]
 
 
 def _tick(text: str, limit: int = 24) -> str:
-    """A category label: characters as glyphs if a CJK font is installed (else U+XXXX), short."""
+    """A category label, short: characters as glyphs where the figures' fonts draw them."""
     from teachingbot_cli.analysis.figures import char_label
 
     text = char_label(text.replace("'", "").replace("[", "").replace("]", "").replace(",", ""))

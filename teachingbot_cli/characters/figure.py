@@ -1,7 +1,9 @@
 """Figures of reference characters and extracted writings (matplotlib, Agg backend).
 
-Titles name characters by code point (``U+6728``) as well as by glyph only when a CJK font is
-installed, so that a machine without one draws the figure without missing-glyph warnings.
+Titles name a character by code point and glyph (``U+6728 木``). The glyph is drawn from the
+character data's own outlines (:mod:`teachingbot_cli.characters.glyphs`), or an installed CJK
+font when the data is not at hand; with neither, the code point alone, so that no figure has
+missing-glyph boxes.
 """
 
 from __future__ import annotations
@@ -13,19 +15,34 @@ import numpy as np
 
 from teachingbot_cli.characters.reference import ReferenceCharacter
 
+_CJK_NAMES = ("CJK", "WenKai", "AR PL", "Hei", "Song", "Ming", "Noto Sans SC", "WenQuanYi")
+
 
 @cache
-def _has_cjk_font() -> bool:
+def _cjk_font() -> str | None:
     from matplotlib import font_manager
 
-    names = ("CJK", "WenKai", "AR PL", "Hei", "Song", "Ming", "Noto Sans SC", "WenQuanYi")
-    return any(any(n in f.name for n in names) for f in font_manager.fontManager.ttflist)
+    return next((f.name for f in font_manager.fontManager.ttflist
+                 if any(n in f.name for n in _CJK_NAMES)), None)
 
 
-def label(char: str) -> str:
-    """``U+6728 木`` when a CJK font is installed, else ``U+6728``."""
+def title_font(char: str, data=None) -> dict:
+    """Text properties under which a title can draw ``char`` (``fontfamily``: the text font,
+    then the glyph made from the outlines of ``data`` (its ``CharacterData``; read from the
+    default source when None) or a CJK font), or {} when nothing can."""
+    from teachingbot_cli.characters.glyphs import glyph_family
+
+    outlines = {char: data.strokes} if data is not None else None
+    family = glyph_family(char, outlines=outlines) or _cjk_font()
+    return {"fontfamily": ["DejaVu Sans", family]} if family else {}
+
+
+def label(char: str, font: dict | None = None) -> str:
+    """``U+6728 木`` when ``font`` (from :func:`title_font`; looked up when None) draws the
+    glyph, else ``U+6728``."""
     code = f"U+{ord(char):04X}"
-    return f"{code} {char}" if _has_cjk_font() else code
+    drawable = bool(title_font(char) if font is None else font)
+    return f"{code} {char}" if drawable else code
 
 
 def _draw_waypoints(ax, strokes, colours, number: bool = True) -> None:
@@ -74,7 +91,8 @@ def reference_figure(ref: ReferenceCharacter, path: str | os.PathLike[str]) -> N
         ax.set_yticks([])
     ax = fig.add_subplot(grid[0, :cols])
     ax.imshow(ref.image, cmap="gray", vmin=0, vmax=255, extent=(0, s, s, 0))
-    ax.set_title(f"{label(ref.char)}: {s}×{s} reference image", fontsize=9)
+    font = title_font(ref.char, ref.data)
+    ax.set_title(f"{label(ref.char, font)}: {s}×{s} reference image", fontsize=9, **font)
     ax.set_xticks([])
     ax.set_yticks([])
     ax = fig.add_subplot(grid[:, cols:])
@@ -113,8 +131,9 @@ def writing_figure(ref: ReferenceCharacter, writing, path: str | os.PathLike[str
     ax.set_ylim(s, 0)
     ax.set_aspect("equal")
     marks = " ".join(f"{k + 1}:{st.status}" for k, st in enumerate(writing.statuses))
-    ax.set_title(f"{label(ref.char)} ({writing.frame}, {writing.binarisation})\n{marks}",
-                 fontsize=8)
+    font = title_font(ref.char, ref.data)
+    ax.set_title(f"{label(ref.char, font)} ({writing.frame}, {writing.binarisation})\n{marks}",
+                 fontsize=8, **font)
     fig.tight_layout()
     fig.savefig(path, dpi=110)
     plt.close(fig)

@@ -58,7 +58,7 @@ def save_figure(pv: LearnerPreview, path: str | os.PathLike[str]) -> None:
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    from teachingbot_cli.characters.figure import label
+    from teachingbot_cli.characters.figure import label, title_font
 
     page = pv.learner.page
     n = len(pv.writings)
@@ -81,7 +81,9 @@ def save_figure(pv: LearnerPreview, path: str | os.PathLike[str]) -> None:
         ax.plot(pu[0, 0], pu[0, 1], "o", color="C3", ms=4)
     box(ax)
     ax.legend(loc="lower right", fontsize=7)
-    ax.set_title(f"{lr.participant_id} (level {lr.level}): plan of {label(pv.char)}", fontsize=9)
+    font = title_font(pv.char)
+    ax.set_title(f"{lr.participant_id} (level {lr.level}): plan of {label(pv.char, font)}",
+                 fontsize=9, **font)
     for j, w in enumerate(pv.writings):
         ax = axes[0, j + 1]
         vmax = 0.0

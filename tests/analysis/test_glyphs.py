@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 
 from teachingbot_cli.analysis import figures
-from teachingbot_cli.analysis.glyphs import build_font
+from teachingbot_cli.characters.glyphs import build_font
 
 
 def _crop(ink: np.ndarray, size: int = 96) -> np.ndarray:

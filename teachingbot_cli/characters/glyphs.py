@@ -80,22 +80,25 @@ def build_font(characters: dict[str, Iterable[str]], path: str | os.PathLike[str
 _REGISTERED: dict[str, str] = {}  # digest of the glyph set → its family name
 
 
-def glyph_family(chars: Iterable[str], source=None) -> str | None:
+def glyph_family(chars: Iterable[str], source=None,
+                 outlines: dict[str, Iterable[str]] | None = None) -> str | None:
     """The name of a font family holding ``chars`` drawn from the character data (built and
     registered with matplotlib once per process and set of characters), or None when the data
     has no outline for one of them or cannot be opened (then figures name characters by code
-    point)."""
+    point). ``outlines`` (char → stroke outlines) may give them; the rest are read from
+    ``source`` (the default source when None)."""
     from teachingbot_cli.errors import DataError
 
     wanted = sorted({c for c in chars if ord(c) >= 0x2E80})
     if not wanted:
         return None
+    given = dict(outlines or {})
     try:
-        if source is None:
+        if source is None and any(c not in given for c in wanted):
             from teachingbot_cli.characters.source import open_source
 
             source = open_source()
-        outlines = {c: source.get(c).strokes for c in wanted}
+        outlines = {c: list(given[c]) if c in given else source.get(c).strokes for c in wanted}
     except DataError:
         return None
     digest = hashlib.sha256("\n".join(f"{c}\t{'|'.join(s)}" for c, s in
