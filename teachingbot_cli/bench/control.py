@@ -54,10 +54,12 @@ def _raw_step_us(robot, n: int) -> float:
     return (time.perf_counter() - t0) / n * 1e6
 
 
-def run(quick: bool) -> dict:
+def writing_scene(seconds: float):
+    """The paper protocol's writing scene and a guided writing of 木 at K_max lasting
+    ``seconds``: (robot, settings, reference), for this benchmark and the live view's."""
     from teachingbot_cli.characters.page import Page
     from teachingbot_cli.characters.source import DirectorySource, open_source
-    from teachingbot_cli.control.controller import ControlSettings, run_guided_writing
+    from teachingbot_cli.control.controller import ControlSettings
     from teachingbot_cli.paths import PROJECT_ROOT
     from teachingbot_cli.robot import evaluate as ev
     from teachingbot_cli.robot.mujoco_sim import MujocoRobot
@@ -74,7 +76,14 @@ def run(quick: bool) -> dict:
     strokes = ev.medians_in_metres(source.get("木"), page)
     start = np.r_[strokes[0][0], protocol.trajectory.pen_up_height_m]
     reference = ev.fixed_stiffness_reference(protocol, strokes, protocol.impedance.k_max[0],
-                                             4.0, start)
+                                             seconds, start)
+    return robot, settings, reference
+
+
+def run(quick: bool) -> dict:
+    from teachingbot_cli.control.controller import run_guided_writing
+
+    robot, settings, reference = writing_scene(4.0)
     repeats = 2 if quick else 7
     raws, loop = [], []
     g = None

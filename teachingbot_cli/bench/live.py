@@ -34,16 +34,10 @@ def _client(url: str) -> subprocess.Popen:
 
 
 def run(quick: bool) -> dict:
-    from teachingbot_cli.bench.control import _SwayingHand
-    from teachingbot_cli.characters.page import Page
-    from teachingbot_cli.characters.source import DirectorySource, open_source
-    from teachingbot_cli.control.controller import LOOP_WATCH, ControlSettings, run_guided_writing
+    from teachingbot_cli.bench.control import _SwayingHand, writing_scene
+    from teachingbot_cli.control.controller import LOOP_WATCH, run_guided_writing
     from teachingbot_cli.live.stream import ControlStream
     from teachingbot_cli.live.view import SESSION_CHANNELS
-    from teachingbot_cli.paths import PROJECT_ROOT
-    from teachingbot_cli.robot import evaluate as ev
-    from teachingbot_cli.robot.mujoco_sim import MujocoRobot
-    from teachingbot_cli.study.protocol import load_protocol
 
     try:
         import websockets  # noqa: F401  (the client process needs it)
@@ -53,18 +47,7 @@ def run(quick: bool) -> dict:
     except ImportError as e:
         return {"error": f"needs foxglove-sdk and websockets (pip install -e '.[dev]'): {e}"}
 
-    protocol = load_protocol("paper")
-    robot = MujocoRobot(protocol.scene, protocol.robot)
-    settings = ControlSettings.from_protocol(protocol)
-    try:
-        source = open_source()
-    except Exception:  # no fetched data: the vendored study characters
-        source = DirectorySource(PROJECT_ROOT / "tests" / "data" / "hanzi-writer-data-2.0.1")
-    page = Page.from_config(protocol.page, protocol.characters.image_size)
-    strokes = ev.medians_in_metres(source.get("木"), page)
-    start = np.r_[strokes[0][0], protocol.trajectory.pen_up_height_m]
-    reference = ev.fixed_stiffness_reference(protocol, strokes, protocol.impedance.k_max[0],
-                                             8.0, start)
+    robot, settings, reference = writing_scene(8.0)
     pairs = 4 if quick else 16
 
     def writing(stream=None) -> tuple[float, float, float, float]:
