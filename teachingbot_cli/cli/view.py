@@ -43,6 +43,7 @@ def register(root: typer.Typer) -> None:
                 _say("waiting for a client to subscribe …")
                 while not server.wait_for_subscriber(0.5):
                     pass
+                server.settle()  # the client's other channels are being subscribed
             result = replay.run(server, speed=speed, rate_hz=rate, gap_s=gap, say=_say)
             _say(f"replayed {result.writings} writing(s), {result.messages} messages"
                  + (f"; {len(result.problems)} problem(s)" if result.problems else ""))

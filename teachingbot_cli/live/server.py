@@ -102,6 +102,7 @@ class LiveServer:
         self._subscribed: set[tuple[int, int]] = set()
         self._notes: queue.SimpleQueue = queue.SimpleQueue()
         self._any_subscriber = threading.Event()
+        self._notes_served = 0  # subscription notes handled (see settle())
         self.sent: dict[str, int] = {}
         self.latest_ns = 0
         notes, published, topic_of = self._notes, self._published, self._topic_of
@@ -209,6 +210,24 @@ class LiveServer:
         """Block until some client has subscribed to some channel (True) or ``timeout``."""
         return self._any_subscriber.wait(timeout)
 
+    def settle(self, quiet_s: float = 0.5, timeout_s: float = 5.0) -> bool:
+        """Wait until no subscription has come or gone for ``quiet_s`` (True), or ``timeout_s``.
+
+        A client subscribes to its channels in one request, but the SDK reports each channel
+        on its own, later, and what a channel's subscriber missed is counted when the report is
+        handled: a message published in between would reach the client twice (live, then
+        again as missed). A replay waits for this before it starts."""
+        end = time.monotonic() + timeout_s
+        seen, since = self._notes_served, time.monotonic()
+        while time.monotonic() < end:
+            time.sleep(0.02)
+            now = time.monotonic()
+            if self._notes_served != seen or not self._notes.empty():
+                seen, since = self._notes_served, now
+            elif now - since >= quiet_s:
+                return True
+        return False
+
     def _serve_notes(self) -> None:
         while True:
             note = self._notes.get()
@@ -222,6 +241,7 @@ class LiveServer:
                     self._subscribed.discard((client, cid))
             except Exception:  # a client that left meanwhile: nothing to resend to
                 pass
+            self._notes_served += 1
 
     def _on_subscribe(self, client: int, cid: int, missed: int) -> None:
         with self._lock:
