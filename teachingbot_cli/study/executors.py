@@ -37,6 +37,9 @@ from teachingbot_cli.errors import TBError
 from teachingbot_cli.study.lock import LOCK_NAME
 
 Progress = Callable[[dict[str, Any]], None]
+
+CONNECT_TIMEOUT = "30s"  #: how long connecting to a --scheduler may take (Dask retries meanwhile)
+
 LOCAL = "local"
 DASK_RETRIES = 2
 """Extra tries of a session whose task raised on a worker (a worker that died is handled by the
@@ -276,7 +279,7 @@ class DaskCluster:
             self.client = distributed.Client(self.cluster)
         else:
             try:
-                self.client = distributed.Client(s, timeout="30s")
+                self.client = distributed.Client(s, timeout=CONNECT_TIMEOUT)
             except (OSError, TimeoutError) as e:
                 raise TBError(f"--scheduler {s}: cannot reach the Dask scheduler ({e})") from None
         return self

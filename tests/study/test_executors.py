@@ -30,8 +30,11 @@ def test_a_bad_scheduler_is_one_line(tb, tmp_path, participants_dir, tiny_protoc
 
 
 def test_an_unreachable_scheduler_is_one_line(tb, tmp_path, participants_dir,
-                                              tiny_protocol_path):
+                                              tiny_protocol_path, monkeypatch):
     pytest.importorskip("distributed", reason="needs the [cluster] extra (in [dev])")
+    from teachingbot_cli.study import executors
+
+    monkeypatch.setattr(executors, "CONNECT_TIMEOUT", "3s")  # Dask retries a refused port
     res = tb("session", "run", "--protocol", str(tiny_protocol_path), "--participant",
              str(participants_dir / "P0-1.toml"), "--out", str(tmp_path), "--scheduler",
              "tcp://127.0.0.1:9")
