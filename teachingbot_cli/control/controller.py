@@ -471,12 +471,12 @@ def tick(k, s, ref, p, mem, events, logs, tau, w):
             mem[M_TAU_SAFE + i] = grav[i] if add_g else 0.0
 
     # ---- limits: saturation, then rate (the previous command was within the saturation)
-    worst = sf.saturate(tau, p[P_TAU_MAX:P_TAU_MAX + n])
-    if worst > 0.0:
-        sf.record(events, sf.TORQUE_LIMIT, k, worst, 0.0)
+    worst, limit = sf.saturate(tau, p[P_TAU_MAX:P_TAU_MAX + n])
+    if worst > 0.0:  # the largest torque asked for, against its joint's limit
+        sf.record(events, sf.TORQUE_LIMIT, k, worst, limit)
         mem[M_SAT_COUNT] += 1.0
         if mem[M_SAT_COUNT] > p[P_SAT_TICKS]:
-            _begin_stop(k, sf.TORQUE_LIMIT, worst, 0.0, x, mem)
+            _begin_stop(k, sf.TORQUE_LIMIT, worst, limit, x, mem)
     else:
         mem[M_SAT_COUNT] = 0.0
     worst = sf.rate_limit(tau, tau_prev, step)

@@ -188,16 +188,20 @@ def bound_error(e, e_max):
 
 @njit(cache=True)
 def saturate(tau, tau_max):
-    """Clip τ to ±τ_max per joint, in place; returns the largest |τ| that was clipped (0 if none)."""
+    """Clip τ to ±τ_max per joint, in place; returns the largest |τ| that was clipped and that
+    joint's τ_max (on a tie the first joint's), or (0, 0) if none was."""
     worst = 0.0
+    limit = 0.0
     for i in range(tau.shape[0]):
         if tau[i] > tau_max[i]:
-            worst = max(worst, tau[i])
+            if tau[i] > worst:
+                worst, limit = tau[i], tau_max[i]
             tau[i] = tau_max[i]
         elif tau[i] < -tau_max[i]:
-            worst = max(worst, -tau[i])
+            if -tau[i] > worst:
+                worst, limit = -tau[i], tau_max[i]
             tau[i] = -tau_max[i]
-    return worst
+    return worst, limit
 
 
 @njit(cache=True)

@@ -315,7 +315,7 @@ def test_torque_held_at_its_limit_too_long_stops(paper_protocol, sign):
     st = settings(paper_protocol, tau_max_nm=(0.3,) * 7, max_saturation_s=0.05)
     ref = hold(HOME, 0.6)
     g = run(arm, ref, st, ForcePulse([sign * 8.0, 0.0, 0.0], 0.12, 2.0))
-    assert_stopped(g, "torque_limit", limit=0.0)
+    assert_stopped(g, "torque_limit", limit=0.3)  # against the joint's τ_max
     at_limit = np.isclose(np.abs(g.tau[:, 0]), 0.3, rtol=0, atol=1e-12)
     first = int(np.argmax(at_limit))
     assert g.stop.tick == first + 50  # the 51st saturated tick in a row
@@ -348,6 +348,7 @@ def test_a_torque_limit_held_briefly_is_only_recorded(paper_protocol):
     sat = [e for e in g.events if e.rule == "torque_limit"]
     assert len(sat) == 1 and sat[0].kind == "limit" and sat[0].count == over.sum()
     assert sat[0].tick == int(np.argmax(over)) and sat[0].value == pytest.approx(asked.max())
+    assert sat[0].limit == 3.0
     assert_follows_the_law(g, ref, arm, st)
 
 

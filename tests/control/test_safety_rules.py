@@ -89,21 +89,29 @@ def test_joint_velocity_ratio_both_signs(sign):
 TAU_MAX = np.array([87.0, 87.0, 87.0, 87.0, 12.0, 12.0, 12.0])
 
 
-def test_saturate_clips_both_signs_and_reports_the_worst_request():
+def test_saturate_clips_both_signs_and_reports_the_worst_request_and_its_limit():
     tau = np.array([90.0, -100.0, 10.0, -87.0, 12.0, -13.0, 0.5])
-    worst = sf.saturate(tau, TAU_MAX)
+    worst, limit = sf.saturate(tau, TAU_MAX)
     np.testing.assert_array_equal(tau, [87.0, -87.0, 10.0, -87.0, 12.0, -12.0, 0.5])
-    assert worst == 100.0
+    assert (worst, limit) == (100.0, 87.0)
     tau = np.array([0.0, 0.0, 0.0, 0.0, 12.5, 0.0, 0.0])
-    assert sf.saturate(tau, TAU_MAX) == 12.5 and tau[4] == 12.0
+    assert sf.saturate(tau, TAU_MAX) == (12.5, 12.0) and tau[4] == 12.0
     tau = np.array([0.0, 0.0, 0.0, 0.0, 0.0, -12.25, 0.0])
-    assert sf.saturate(tau, TAU_MAX) == 12.25 and tau[5] == -12.0
+    assert sf.saturate(tau, TAU_MAX) == (12.25, 12.0) and tau[5] == -12.0
+    # the limit is the worst joint's, whichever sign and order: 20 N·m on a 12 N·m wrist joint
+    # beats 88 N·m on an 87 N·m shoulder joint only when it asks for more
+    tau = np.array([88.0, 0.0, 0.0, 0.0, 0.0, 0.0, -90.0])
+    assert sf.saturate(tau, TAU_MAX) == (90.0, 12.0)
+    tau = np.array([0.0, -95.0, 0.0, 0.0, 40.0, 0.0, 0.0])
+    assert sf.saturate(tau, TAU_MAX) == (95.0, 87.0)
+    tau = np.array([0.0, 0.0, 0.0, -95.0, 95.0, 0.0, 0.0])  # a tie: the first joint's
+    assert sf.saturate(tau, TAU_MAX) == (95.0, 87.0)
 
 
 def test_saturate_leaves_torques_at_or_inside_the_limit_alone():
     tau = np.array([87.0, -87.0, 0.0, 50.0, -12.0, 12.0, 3.0])
     before = tau.copy()
-    assert sf.saturate(tau, TAU_MAX) == 0.0
+    assert sf.saturate(tau, TAU_MAX) == (0.0, 0.0)
     np.testing.assert_array_equal(tau, before)
 
 

@@ -333,6 +333,25 @@ def test_torque_saturation_counts_consecutive_ticks(paper_protocol):
     assert lp.mem[C.M_STOP_VALUE] == lp.events[sf.TORQUE_LIMIT, sf.EV_WORST] > 5.0
 
 
+def test_a_torque_limit_names_the_limit_of_the_joint_that_asked_most(paper_protocol):
+    """Joints with limits of their own: the event and the stop carry the largest torque asked
+    for and that joint's τ_max, not another joint's."""
+    p = params(paper_protocol, P_SAT_TICKS=0)
+    lim = np.array([9.0, 8.0, 7.0, 6.0, 5.0, 4.0, 3.0])
+    p[C.P_TAU_MAX:C.P_TAU_MAX + 7] = lim
+    ref = reference(xd=(0.3, 0.0, 0.03))
+    s = state()
+    asked = np.abs(law(s, ref[0], p, s.tip_rot))
+    j = int(np.argmax(asked))
+    assert asked[j] > lim[j] and lim[j] != lim.max()
+    lp = Loop(p, ref)
+    assert lp.tick(0, s) == C.STOPPING
+    ev = lp.events[sf.TORQUE_LIMIT]
+    assert ev[sf.EV_WORST] == pytest.approx(asked[j], rel=1e-12) and ev[sf.EV_LIMIT] == lim[j]
+    assert lp.mem[C.M_STOP_VALUE] == ev[sf.EV_WORST] and lp.mem[C.M_STOP_LIMIT] == lim[j]
+    np.testing.assert_allclose(np.abs(lp.tau), np.minimum(asked, lim), rtol=1e-12)
+
+
 def test_the_rate_limit_records_the_rate_asked_for(paper_protocol):
     p = params(paper_protocol)
     p[C.P_DTAU_STEP] = 0.5
