@@ -34,6 +34,7 @@ folder named by a digest of their sources (:mod:`teachingbot_cli.jit_cache`).
 from __future__ import annotations
 
 import contextlib
+import dataclasses
 import gc
 import time
 from collections.abc import Callable
@@ -755,8 +756,8 @@ def _run(robot: Robot, ref: np.ndarray, n_ticks: int, hand: Hand | None, setting
     no_force = np.zeros(3)
     hand_f = no_force
     perf = time.perf_counter_ns
-    fault = ""
-    fault_rule = -1
+    hand_fault = ""  # what the hand model raised
+    robot_fault = ""  # what the robot raised (in a tick, or ending torque control)
     k = 0
     # compile (or load the cached build) before the robot's control starts, on copies
     tick(0, np.zeros(STATE_SIZE), ref, p, mem.copy(), events.copy(), log.copy(), tau.copy(),
@@ -790,7 +791,7 @@ def _run(robot: Robot, ref: np.ndarray, n_ticks: int, hand: Hand | None, setting
                     if step is None:
                         set_force(hand_f)
                 except Exception as e:  # the hand model failed: stop, never raise into the caller
-                    fault, fault_rule = f"{type(e).__name__}: {e}", sf.HAND_FAULT
+                    hand_fault = f"{type(e).__name__}: {e}"
                     hand, hand_f = None, no_force
                     if mem[M_STOP_RULE] < 0:
                         _begin_stop(k, sf.HAND_FAULT, np.nan, np.nan, x_view, mem)
@@ -817,7 +818,7 @@ def _run(robot: Robot, ref: np.ndarray, n_ticks: int, hand: Hand | None, setting
                         break  # a watcher asked to end (a transparent recording)
                     robot.read()
             except Exception as e:  # robot fault: record it, the robot can take no more commands
-                fault, fault_rule = f"{type(e).__name__}: {e}", sf.ROBOT_FAULT
+                robot_fault = f"{type(e).__name__}: {e}"
                 sf.record(events, sf.ROBOT_FAULT, k, np.nan, np.nan)
                 if mem[M_STOP_RULE] < 0:
                     mem[M_STOP_RULE], mem[M_STOP_TICK] = sf.ROBOT_FAULT, k
@@ -831,18 +832,23 @@ def _run(robot: Robot, ref: np.ndarray, n_ticks: int, hand: Hand | None, setting
         try:
             robot.stop()
         except Exception as e:
-            if not fault:
-                fault, fault_rule = f"{type(e).__name__}: {e}", sf.ROBOT_FAULT
+            # torque control did not end cleanly: whatever the writing did, the arm's state is
+            # unknown now, and the next writing must not start on it as if nothing happened
+            # (on the FR3 a robot_fault ends the session until the arm is recovered)
+            if not robot_fault:
+                robot_fault = f"ending torque control failed: {type(e).__name__}: {e}"
+                sf.record(events, sf.ROBOT_FAULT, max(k - 1, 0), np.nan, np.nan)
     finally:
         if gc_was_enabled:
             gc.enable()
     progress[0], progress[1] = k, 1.0
     client = getattr(robot, "client_us", None)
+    stop_rule = int(mem[M_STOP_RULE])
     return _result(robot, settings, log[:k], truth[:k] if truth is not None else None,
                    timing[:k] if timing is not None else None, events, mem,
-                   fault if fault_rule == int(mem[M_STOP_RULE]) else "",
+                   hand_fault if stop_rule == sf.HAND_FAULT else "",
                    client_us=None if client is None else client[:k].copy(),
-                   tau_start=tau_start.copy())
+                   tau_start=tau_start.copy(), robot_fault=robot_fault)
 
 
 def _fault_result(dt: float, e: Exception) -> GuidedWriting:
@@ -855,7 +861,9 @@ def _fault_result(dt: float, e: Exception) -> GuidedWriting:
 
 
 def _result(robot, settings, log, truth, timing, events, mem, message, *,
-            client_us=None, tau_start=None) -> GuidedWriting:
+            client_us=None, tau_start=None, robot_fault: str = "") -> GuidedWriting:
+    """The writing from the loop's arrays; ``message`` goes with the stop, ``robot_fault``
+    (what the robot raised) with the ``robot_fault`` event, whether it was the stop or not."""
     dt = robot.dt
     t = log[:, L_T]
     x = log[:, L_X:L_X + 3]
@@ -867,6 +875,9 @@ def _result(robot, settings, log, truth, timing, events, mem, message, *,
     stop_rule = int(mem[M_STOP_RULE])
     evs = sf.events_from_table(events, dt, stop_rule, int(mem[M_STOP_TICK]),
                                float(mem[M_STOP_VALUE]), float(mem[M_STOP_LIMIT]), message, t)
+    if robot_fault:
+        evs = [dataclasses.replace(e, message=robot_fault) if e.rule == "robot_fault" else e
+               for e in evs]
     stop = next((e for e in evs if sf.RULE_CODES[e.rule] == stop_rule), None)
     return GuidedWriting(
         dt=dt, t=t, x=x, v=log[:, L_V:L_V + 3], x_d=log[:, L_XD:L_XD + 3],

@@ -224,8 +224,8 @@ class _RobotProcess:
         self.adapter.prepare(n_max)
         gw = _run(self.adapter, ref, n_ticks, None, settings, transparent, False, arrays)
         buf.flush()
-        message = gw.stop.message if gw.stop is not None else ""
-        return {"ticks": gw.n, "message": message, "client_us": gw.client_us,
+        fault = next((e.message for e in gw.events if e.rule == "robot_fault"), "")
+        return {"ticks": gw.n, "robot_fault": fault, "client_us": gw.client_us,
                 "tau_start": gw.tau_start}
 
     def move(self, q_goal, speed: float, accel: float, jerk: float, margin: float,
@@ -525,7 +525,7 @@ class FrankaArm:
             arrays = LoopArrays.within(buf, n_max)
             arrays.reset()
             buf.flush()
-            message, client, tau_start = "", None, None
+            fault, client, tau_start = "", None, None
             try:
                 def progress():
                     if watch is not None and not arrays.progress[2] and watch(arrays):
@@ -534,27 +534,26 @@ class FrankaArm:
 
                 out = self._call("loop", path, n_max, ref, n_ticks, settings, transparent,
                                  progress=progress)
-                k, message = int(out["ticks"]), out["message"]
+                k, fault = int(out["ticks"]), out["robot_fault"]
                 client, tau_start = out["client_us"], out["tau_start"]
             except RobotFault as e:  # stalled, died or could not start: what was recorded stays
                 k = int(arrays.progress[0])
-                message = str(e)
-                self.fault = message
+                fault = str(e)
+                self.fault = fault
                 mem = arrays.mem
                 sf.record(arrays.events, sf.ROBOT_FAULT, k, np.nan, np.nan)
                 if mem[M_STOP_RULE] < 0:
                     mem[M_STOP_RULE], mem[M_STOP_TICK] = sf.ROBOT_FAULT, k
                     mem[M_STOP_VALUE] = mem[M_STOP_LIMIT] = np.nan
-                elif int(mem[M_STOP_RULE]) != sf.ROBOT_FAULT:
-                    message = ""
             gw = _result(self, settings, np.array(arrays.log[:k]), None, None,
-                         np.array(arrays.events), np.array(arrays.mem), message,
-                         client_us=client, tau_start=tau_start)
+                         np.array(arrays.events), np.array(arrays.mem), "",
+                         client_us=client, tau_start=tau_start, robot_fault=fault)
         finally:  # (a mapped file can be unlinked; the mapping goes with the arrays)
             Path(path).unlink(missing_ok=True)
-        if any(e.rule == "robot_fault" for e in gw.events):  # libfranka raised: control died
-            self.fault = self.fault or (gw.stop.message if gw.stop.rule == "robot_fault"
-                                        else f"libfranka raised during the {gw.stop.rule} stop")
+        # libfranka raised: control died, or did not end cleanly after the writing
+        raised = next((e for e in gw.events if e.rule == "robot_fault"), None)
+        if raised is not None:
+            self.fault = self.fault or raised.message or "libfranka raised"
         return gw
 
 

@@ -625,13 +625,14 @@ def _record_loop_timing(rec, gw) -> None:
 
 def _end_on_arm_fault(robot, key: str, gw) -> None:
     """A real arm that faulted (reflex, lost connection, stall) cannot go on: the writing is
-    recorded, the session stops with one line saying what libfranka reported and what to do."""
-    if not getattr(robot, "fault_ends_session", False) or \
-            not any(e.rule == "robot_fault" for e in gw.events):
+    recorded, the session stops with one line saying what libfranka reported and what to do.
+    So does an arm whose torque control did not end cleanly after a writing that completed."""
+    raised = next((e for e in gw.events if e.rule == "robot_fault"), None)
+    if not getattr(robot, "fault_ends_session", False) or raised is None:
         return
     from teachingbot_cli.errors import RobotFault
 
-    reason = gw.stop.message or gw.stop.describe()
+    reason = raised.message or raised.describe()
     raise RobotFault(f"the FR3 stopped writing {key}: {reason} — check the arm, run "
                      "`tb robot recover`, then continue with `tb session run ... --resume` "
                      "(everything recorded is kept)")

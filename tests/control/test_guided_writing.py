@@ -179,3 +179,64 @@ def test_damping_ratio_of_a_writing():
     assert zeta[1, 2] == 0.0
     np.testing.assert_allclose(g.damping_ratio(np.array([2, 8, 3]))[0], zeta[0])  # integers
     assert g.stop_reason == "completed" and g.completed and g.n == 2
+
+
+class ArmThatCannotStop(AnalyticArm):
+    """Ending torque control raises (libfranka refusing the final command, a reflex in it):
+    what happens to the arm after the writing is unknown."""
+
+    fault_ends_session = True  # like the FR3
+
+    def stop(self):
+        from teachingbot_cli.errors import RobotFault
+
+        raise RobotFault("cartesian_reflex while finishing the motion")
+
+
+def test_a_failing_stop_after_a_completed_writing_is_recorded_and_ends_the_session(
+        paper_protocol):
+    from teachingbot_cli.errors import RobotFault
+    from teachingbot_cli.study.session import _end_on_arm_fault
+
+    arm = ArmThatCannotStop()
+    ref = hold(HOME, 0.05)
+    g = run(arm, ref, settings(paper_protocol))
+    assert g.completed and g.stop is None and g.n == ref.n  # the writing itself is whole
+    (ev,) = g.events
+    assert (ev.rule, ev.tick, ev.t, ev.count) == ("robot_fault", g.n - 1, g.t[-1], 1)
+    assert ev.message == ("ending torque control failed: RobotFault: cartesian_reflex while "
+                          "finishing the motion")
+    # the next writing must not start on that arm: the session ends, naming the cause
+    with pytest.raises(RobotFault, match=r"^the FR3 stopped writing pre-1: ending torque "
+                                         r"control failed: RobotFault: cartesian_reflex"):
+        _end_on_arm_fault(arm, "pre-1", g)
+    _end_on_arm_fault(AnalyticArm(), "pre-1", g)  # a simulated arm goes on
+
+
+def test_a_failing_stop_after_a_safety_stop_keeps_both(paper_protocol):
+    st = settings(paper_protocol)
+    half = st.workspace_m[0] / 2 + st.safety.workspace_margin_m
+    arm = ArmThatCannotStop()
+    g = run(arm, line([half - 0.005, 0.0, 0.03], [half + 0.02, 0.0, 0.03], 0.1, start_s=0.1), st)
+    assert g.stop.rule == "workspace" and g.stop.message == ""
+    fault = next(e for e in g.events if e.rule == "robot_fault")
+    assert fault.tick == g.n - 1 and "cartesian_reflex" in fault.message
+
+
+def test_a_hand_fault_then_a_robot_fault_keep_their_own_messages(paper_protocol):
+    """The hand fails at tick 100 (the stop), the robot at tick 120 while it stops, and ending
+    torque control fails too: the stop says what the hand raised, the robot's event what the
+    robot raised first."""
+    from tests.control.analytic_arm import FaultyArm
+    from tests.control.test_safety_behaviour import BrokenHand
+
+    class Both(FaultyArm, ArmThatCannotStop):
+        pass
+
+    arm = Both(120, "raise")
+    g = run(arm, hold(HOME, 0.4), settings(paper_protocol), BrokenHand([0.0, 3.0, 0.0], 0.0, 1.0))
+    assert g.stop.rule == "hand_fault" and g.stop.tick == 100
+    assert g.stop.message == "ValueError: the learner model failed"
+    fault = next(e for e in g.events if e.rule == "robot_fault")
+    assert fault.tick == 120 and fault.message == "RobotFault: communication_constraints_violation"
+    assert g.n == 121
