@@ -417,6 +417,7 @@ def test_a_nonfinite_state_during_a_torque_limit_stop_fades_from_then(paper_prot
     assert lp.tick(0, s) == C.STOPPING
     assert lp.mem[C.M_STOP_RULE] == sf.TORQUE_LIMIT == 0 and lp.mem[C.M_STOP_TICK] == 0
     assert lp.tick(1, s) == C.STOPPING
+    assert lp.log[0, C.L_MODE] == lp.log[1, C.L_MODE] == 1.0  # logged as stopping, rule 0 too
     bad = state()
     bad.q[0] = np.nan
     codes = [lp.tick(k, bad) for k in range(2, 8)]
@@ -478,3 +479,130 @@ def test_an_error_of_exactly_the_bound_is_not_recorded(paper_protocol):
     s = state(x=(p[C.P_E_MAX] * (1 + 1e-9), 0.0, 0.03))
     lp.tick(1, s)
     assert lp.events[sf.TRACKING_ERROR, sf.EV_COUNT] == 1
+
+
+# ----------------------------------------------------------------------------- the robot's clock
+def clocked(elapsed, x=(0.006, -0.008, 0.03)) -> RobotState:
+    s = state(x=x)
+    s.elapsed[0] = elapsed
+    return s
+
+
+def test_the_robots_clock_advances_the_reference_and_the_logged_time(paper_protocol):
+    """Whole periods of the robot's clock, rounded (its jitter is not a skipped tick); the first
+    state of a control is not counted, however old; a repeated state counts one period."""
+    p = params(paper_protocol, P_GAP_MAX=0.015)
+    ref = reference(n=8)
+    ref[:, C.R_X] = np.arange(8) * 1e-3
+    lp = Loop(p, ref)
+    times, rows = [], []
+    for k, elapsed in enumerate([0.5, 0.00297, 0.00304, 0.0, 0.0006, 0.001]):
+        assert lp.tick(k, clocked(elapsed)) == C.RUNNING
+        times.append(lp.log[k, C.L_T])
+        rows.append(lp.log[k, C.L_XD])
+    np.testing.assert_allclose(times, np.array([0, 3, 6, 7, 8, 9]) * 1e-3, rtol=0, atol=1e-15)
+    np.testing.assert_array_equal(rows, ref[[0, 3, 6, 7, 7, 7], C.R_X])  # then the last row
+    assert np.all(lp.events[:, sf.EV_COUNT] == 0)
+
+
+def test_the_acceleration_estimate_divides_by_the_robots_time(paper_protocol):
+    """Three periods between two states: q̈ = Δq̇ / 3 T_s."""
+    p = params(paper_protocol, P_FILTER_ALPHA=1.0)
+    lp = Loop(p, reference())
+    s0 = clocked(0.0)
+    lp.tick(0, s0)
+    s1 = clocked(0.003)
+    s1.dq[:] += [0.003, -0.006, 0.0015, 0.003, 0.0, -0.003, 0.006]
+    lp.tick(1, s1)
+    ext = M @ ((s1.dq - s0.dq) / 0.003) + s1.coriolis + s1.gravity - s1.tau_J
+    f = np.linalg.solve(J @ J.T + 1e-9 * np.eye(6), J @ ext)[:3]
+    np.testing.assert_allclose(lp.log[1, C.L_F:C.L_F + 3], f, rtol=1e-9)
+
+
+@pytest.mark.parametrize("bad", [np.nan, np.inf])
+def test_a_nonfinite_clock_counts_one_period_and_fades(paper_protocol, bad):
+    p = params(paper_protocol, P_RAMP_TICKS=3, P_HOLD_TICKS=2)
+    lp = Loop(p, reference())
+    lp.tick(0, clocked(0.0))
+    codes = [lp.tick(k, clocked(bad if k == 1 else 0.001)) for k in range(1, 7)]
+    assert codes == [C.STOPPING] * 5 + [C.DONE]
+    assert lp.mem[C.M_STOP_RULE] == sf.NONFINITE_STATE and lp.mem[C.M_STOP_TICK] == 1
+    np.testing.assert_allclose(lp.log[:7, C.L_T], np.arange(7) * 1e-3, rtol=0, atol=1e-15)
+
+
+def test_a_gap_in_the_robots_clock_stops_where_the_tip_is(paper_protocol):
+    """A state later than the robot allows (P_GAP_MAX) begins a safe stop on that tick, with
+    the gap against its limit; exactly the limit runs on; the stop's ramp and hold run on the
+    robot's clock, towards the tip where the gap was seen."""
+    p = params(paper_protocol, P_GAP_MAX=0.015, P_RAMP_TICKS=10, P_HOLD_TICKS=4)
+    lp = Loop(p, reference(n=100))
+    assert lp.tick(0, clocked(0.0)) == C.RUNNING
+    assert lp.tick(1, clocked(0.015)) == C.RUNNING
+    where = (0.01, 0.02, 0.031)
+    assert lp.tick(2, clocked(0.0151, x=where)) == C.STOPPING
+    assert lp.mem[C.M_STOP_RULE] == sf.TICK_GAP and lp.mem[C.M_STOP_TICK] == 2
+    assert lp.mem[C.M_STOP_VALUE] == 0.0151 and lp.mem[C.M_STOP_LIMIT] == 0.015
+    assert lp.tick(3, clocked(0.005, x=where)) == C.STOPPING  # 5 of the 10 ramp periods
+    codes = [lp.tick(k, clocked(0.001, x=where)) for k in range(4, 14)]
+    assert codes == [C.STOPPING] * 8 + [C.DONE] + [C.DONE]  # 14 periods after the stop
+    np.testing.assert_allclose(lp.log[13, C.L_XD:C.L_XD + 3], where, rtol=0, atol=1e-15)
+    # a robot that allows less than one period: the first late state stops
+    lp = Loop(params(paper_protocol, P_GAP_MAX=0.0005), reference())
+    assert lp.tick(0, clocked(0.0)) == C.RUNNING
+    assert lp.tick(1, clocked(0.001)) == C.STOPPING
+    assert lp.mem[C.M_STOP_RULE] == sf.TICK_GAP and lp.mem[C.M_STOP_VALUE] == 0.001
+
+
+def test_the_first_command_starts_from_the_measured_torque(paper_protocol):
+    """τ_J less gravity where the robot adds gravity itself, τ_J itself where the command
+    carries it; a measured torque that is not a number (an overflow) starts from zero."""
+    for gravity in (False, True):
+        p = params(paper_protocol, gravity=gravity, P_DTAU_STEP=0.5)
+        s = state()
+        lp = Loop(p, reference())
+        lp.tick(0, s)
+        start = s.tau_J - (0.0 if gravity else s.gravity)
+        asked = law(s, reference()[0], p, s.tip_rot, add_g=gravity)
+        np.testing.assert_allclose(lp.tau, start + np.clip(asked - start, -0.5, 0.5), rtol=1e-12)
+
+
+@pytest.mark.filterwarnings("ignore:overflow encountered:RuntimeWarning")
+@pytest.mark.filterwarnings("ignore:invalid value encountered:RuntimeWarning")
+def test_a_measured_torque_that_overflows_is_not_a_starting_point(paper_protocol):
+    p = params(paper_protocol, P_DTAU_STEP=0.5)
+    s = state()
+    s.tau_J[3], s.gravity[3] = 1e308, -1e308  # finite, but τ_J − g is not
+    lp = Loop(p, reference())
+    lp.tick(0, s)
+    asked = law(s, reference()[0], p, s.tip_rot)
+    assert np.isfinite(lp.tau[3]) and lp.tau[3] == pytest.approx(np.clip(asked[3], -0.5, 0.5))
+
+
+def test_a_rate_limit_below_one_newton_metre_is_recorded(paper_protocol):
+    """Asked 0.3 N·m more than the arm applies, allowed 0.1 per tick: limited and recorded."""
+    p = params(paper_protocol, P_DTAU_STEP=0.1)
+    s = state()
+    asked = law(s, reference()[0], p, s.tip_rot)
+    s.tau_J[:] = s.gravity + asked - [0.3, -0.2, 0.0, 0.05, 0.0, 0.0, 0.0]
+    lp = Loop(p, reference())
+    lp.tick(0, s)
+    assert lp.events[sf.TORQUE_RATE, sf.EV_COUNT] == 1
+    assert lp.events[sf.TORQUE_RATE, sf.EV_WORST] == pytest.approx(0.3 / 0.001)
+    np.testing.assert_allclose(lp.tau - (s.tau_J - s.gravity), [0.1, -0.1, 0, 0.05, 0, 0, 0],
+                               atol=1e-12)
+
+
+def test_a_force_of_exactly_the_limit_is_inside(paper_protocol):
+    p = params(paper_protocol, P_FILTER_ALPHA=1.0)
+    s = state()
+    s.tau_J[:] -= J.T @ [20.0, -15.0, 25.0, 0, 0, 0]  # some 36 N on the handle
+    lp = Loop(p, reference())
+    lp.tick(0, s)
+    f = lp.log[0, C.L_F:C.L_F + 3]
+    norm = np.sqrt(f[0] ** 2 + f[1] ** 2 + f[2] ** 2)
+    assert 30.0 < norm < p[C.P_F_MAX]
+    assert Loop(params(paper_protocol, P_FILTER_ALPHA=1.0, P_F_MAX=norm),
+                reference()).tick(0, s) == C.RUNNING
+    lp = Loop(params(paper_protocol, P_FILTER_ALPHA=1.0, P_F_MAX=np.nextafter(norm, 0.0)),
+              reference())
+    assert lp.tick(0, s) == C.STOPPING and lp.mem[C.M_STOP_RULE] == sf.FORCE_LIMIT
