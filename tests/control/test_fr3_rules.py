@@ -39,6 +39,13 @@ def test_envelope_ratio_far_from_limits_is_the_constant_rule():
     dq = np.full(7, 0.3)
     assert _ratio(q, dq) == pytest.approx(float(np.max(dq / (0.8 * LIM.dq_max))))
     assert _ratio(q, dq) == sf.joint_velocity_ratio(dq, 0.8 * LIM.dq_max)  # bit for bit
+    # a limit the envelope's own scale does not reproduce exactly (2.62 · (0.7 / 2.62) ≠ 0.7):
+    # far from the limits the ratio is still the constant rule's, in both directions
+    dq_max = np.array([0.7, 2.1, 2.1, 2.1, 4.2, 3.3, 4.2])
+    for sign in (1.0, -1.0):
+        dq = np.zeros(7)
+        dq[0] = sign * 0.35
+        assert _ratio(q, dq, dq_max) == 0.5 == sf.joint_velocity_ratio(dq, dq_max)
 
 
 def test_envelope_ratio_tightens_towards_the_limit_it_moves_to():

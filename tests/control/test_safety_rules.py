@@ -106,6 +106,8 @@ def test_saturate_clips_both_signs_and_reports_the_worst_request_and_its_limit()
     assert sf.saturate(tau, TAU_MAX) == (95.0, 87.0)
     tau = np.array([0.0, 0.0, 0.0, -95.0, 95.0, 0.0, 0.0])  # a tie: the first joint's
     assert sf.saturate(tau, TAU_MAX) == (95.0, 87.0)
+    tau = np.array([0.0, 0.0, 0.0, 95.0, -95.0, 0.0, 0.0])  # the same tie, signs swapped
+    assert sf.saturate(tau, TAU_MAX) == (95.0, 87.0)
 
 
 def test_saturate_leaves_torques_at_or_inside_the_limit_alone():
