@@ -313,9 +313,9 @@ def fit_hyperparameters(
 
     ``strokes_writings``: for each stroke (of any characters), its writings ``(L, n, 2)``. The
     style model of each stroke is fitted once; the summed :meth:`GMRGP.log_marginal_likelihood`
-    is maximised over log-parameters (L-BFGS-B from the given ``gp`` values) — ℓ, σ_L and, for
-    a Matérn writing noise, its correlation length ℓ_ε. σ_V is not identifiable from writings
-    and cannot be fitted. A study never calls this: a researcher
+    is maximised over log-parameters (L-BFGS-B from the given ``gp`` values, each kept within a
+    factor e⁷ of its start) — ℓ, σ_L and, for a Matérn writing noise, its correlation length
+    ℓ_ε. σ_V is not identifiable from writings and cannot be fitted. A study never calls this: a researcher
     runs it once on pilot data and writes the values into the protocol.
     """
     from scipy.optimize import minimize

@@ -414,7 +414,7 @@ def test_the_fit_maximises_the_evidence_it_reports():
             for w in writings]
 
     def evidence(cfg):
-        return sum(GMRGP(g, cfg).log_marginal_likelihood(w) for g, w in zip(gmrs, writings))
+        return sum(GMRGP(g, cfg).log_marginal_likelihood(w) for g, w in zip(gmrs, writings, strict=True))
 
     assert fit.n_strokes == 2
     assert fit.start_log_marginal_likelihood == pytest.approx(evidence(start), rel=1e-12)
@@ -424,3 +424,47 @@ def test_the_fit_maximises_the_evidence_it_reports():
     assert fit.config.noise_length_m < 0.01  # white noise: the correlation length shrinks
     kept = ("length_scale", "noise", "noise_white_m", "sigma_v", "jitter", "floor", "kernel")
     assert all(getattr(fit.config, k) == getattr(start, k) for k in kept)
+
+
+def test_a_single_writing_conditions_with_white_noise_and_refusals_name_the_gp():
+    """One writing is enough (σ_L² I on its waypoints); a broken writing is named by its number
+    under ``gp``, by conditioning and by the evidence alike."""
+    g = two_component_gmr()
+    model = GMRGP(g, gp(sigma_l=7e-4))
+    w = g.mean + np.random.default_rng(14).normal(size=(1, N, 2)) * 1e-3
+    mean, cov = gaussian_posterior(model.prior.cov, g.mean.reshape(-1), list(range(2 * N)),
+                                   w.reshape(-1), 7e-4**2 * np.eye(2 * N))
+    post = model.given_writings(w)
+    np.testing.assert_allclose(post.mean.reshape(-1), mean, rtol=0, atol=1e-14)
+    np.testing.assert_allclose(post.cov, cov, rtol=0, atol=1e-18)
+    bad = np.repeat(w, 2, axis=0)
+    bad[1, 3, 0] = np.nan
+    for call in (model.given_writings, model.log_marginal_likelihood):
+        with pytest.raises(DataError, match=r"^gp: writing 2 contains NaN or infinite values"):
+            call(bad)
+
+
+def test_the_fit_models_a_short_stroke_with_the_components_it_allows():
+    """A 6-waypoint stroke allows one component (6 // 4), not the protocol's two: the evidence
+    the fit starts from is that of the one-component style model."""
+    from teachingbot_cli.style.gmm import StyleModel
+
+    w = LINE + np.random.default_rng(15).normal(size=(4, N, 2)) * 0.5e-3
+    start = gp(sigma_l=1e-3, length_scale=0.2)
+    fit = fit_hyperparameters([w], STYLE, start, fit=("sigma_l",))
+    one = StyleModel.from_config(STYLE, 1).fit(w).regress()
+    two = StyleModel.from_config(STYLE, 2).fit(w).regress()
+    assert fit.start_log_marginal_likelihood == pytest.approx(
+        GMRGP(one, start).log_marginal_likelihood(w), rel=1e-12)
+    assert GMRGP(two, start).log_marginal_likelihood(w) != pytest.approx(
+        fit.start_log_marginal_likelihood, rel=1e-6)
+
+
+def test_the_fit_stays_within_a_factor_e7_of_its_start():
+    """σ_L started at 1 m for writings of 0.5 mm noise: the fit stops at the bound 1 m · e⁻⁷
+    (0.91 mm) instead of running off to wherever the evidence would take it."""
+    w = LINE + np.random.default_rng(16).normal(size=(4, N, 2)) * 0.5e-3
+    fit = fit_hyperparameters([w], STYLE, gp(sigma_l=1.0, length_scale=0.2), fit=("sigma_l",))
+    assert fit.config.sigma_l == pytest.approx(np.exp(-7.0), rel=1e-9)
+    low = fit_hyperparameters([w], STYLE, gp(sigma_l=1e-7, length_scale=0.2), fit=("sigma_l",))
+    assert low.config.sigma_l == pytest.approx(1e-7 * np.exp(7.0), rel=1e-9)
