@@ -468,3 +468,32 @@ def test_the_fit_stays_within_a_factor_e7_of_its_start():
     assert fit.config.sigma_l == pytest.approx(np.exp(-7.0), rel=1e-9)
     low = fit_hyperparameters([w], STYLE, gp(sigma_l=1e-7, length_scale=0.2), fit=("sigma_l",))
     assert low.config.sigma_l == pytest.approx(1e-7 * np.exp(7.0), rel=1e-9)
+
+
+def test_a_singular_prior_is_factorised_with_the_protocol_s_jitter():
+    """A length-scale far beyond the stroke makes the prior over all its waypoints rank 2;
+    with next to no observation noise, conditioning on every waypoint (writings or via-points)
+    and the evidence factorise only with the ``[gp]`` jitter."""
+    g = one_component_gmr(T, LINE, np.array([1e-6, 1e-6]))
+    model = GMRGP(g, gp(length_scale=100.0, sigma_v=1e-13, sigma_l=1e-13, jitter=1e-12))
+    assert model.t is g.t  # the model's phase grid is the style model's
+    with pytest.raises(np.linalg.LinAlgError):
+        np.linalg.cholesky(model.prior.cov + 1e-26 * np.eye(2 * N))
+    idx = np.arange(N)
+    post = model.given_viapoints(idx, LINE)
+    ref = condition(model.prior, idx, LINE, 1e-26, 1e-12)
+    np.testing.assert_array_equal(post.mean, ref.mean)
+    np.testing.assert_array_equal(post.cov, ref.cov)
+    w = LINE[None] + 1e-4
+    assert np.all(np.isfinite(model.given_writings(w).mean))
+    assert np.isfinite(model.log_marginal_likelihood(w))
+
+
+def test_fusion_refuses_a_non_finite_covariance_naming_it():
+    good = GaussianPath(np.zeros((2, 2)), np.eye(4) * 1e-6)
+    for bad in (np.nan, np.inf):
+        broken = GaussianPath(np.zeros((2, 2)), np.full((4, 4), bad))
+        with pytest.raises(DataError, match="^gp fuse: cov_l contains NaN or infinite values$"):
+            fuse(broken, good, np.zeros((2, 2)), 0.0)
+        with pytest.raises(DataError, match="^gp fuse: cov_v contains NaN or infinite values$"):
+            fuse(good, broken, np.zeros((2, 2)), 0.0)
