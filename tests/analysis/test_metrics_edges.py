@@ -171,6 +171,8 @@ def test_force_of_a_two_tick_stroke_and_a_mask_of_integers():
     f = np.array([[1.0, 0, 0], [3.0, 0, 0], [2.0, 0, 0], [4.0, 0, 0], [6.0, 0, 0]])
     per = M.force_per_waypoint(f, stroke, (2, 4))
     np.testing.assert_allclose(per[0], [1.0, 3.0])  # phases 0 and 1: one tick each
+    wide = M.force_per_waypoint(f[:2], stroke[:2], (3,))  # two ticks over three waypoints
+    np.testing.assert_allclose(wide[0], [1.0, np.nan, 3.0])  # the first and the last
     np.testing.assert_allclose(per[1], [2.0, np.nan, 4.0, 6.0])  # phases 0, ½, 1 of 4 points
     masked = M.force_per_waypoint(f, stroke, (2, 4), [1, 0, 1, 1, 0])  # 0/1, not booleans
     np.testing.assert_allclose(masked[0], [1.0, np.nan])
