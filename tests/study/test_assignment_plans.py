@@ -11,8 +11,11 @@ import pytest
 from teachingbot_cli.errors import ConfigError
 from teachingbot_cli.study.assignment import (
     Assignment,
+    Balance,
     assign,
+    balance,
     cycle_length,
+    design_orders,
     latin_sequences,
     stroke_groups,
     williams_sequences,
@@ -129,3 +132,58 @@ def test_an_unknown_character_is_named():
     a = assign("P0-1", 0, CHARS, COUNTS, METHODS, seed=7)
     with pytest.raises(KeyError, match="我"):
         a.method_of("我")
+
+
+# ----------------------------------------------------------------- block orders per slot
+ABC = ["A", "B", "C"]
+
+
+def test_design_orders_name_the_methods_in_slot_order():
+    """Williams for three methods: the cyclic square and its reverse, every ordered pair of
+    neighbours twice; Latin: the cyclic square; random: no fixed orders."""
+    rows = design_orders(ABC, "williams")
+    assert rows == [("A", "B", "C"), ("B", "C", "A"), ("C", "A", "B"),
+                    ("C", "B", "A"), ("A", "C", "B"), ("B", "A", "C")]
+    pairs = Counter((r[i], r[i + 1]) for r in rows for i in range(2))
+    assert set(pairs.values()) == {2} and len(pairs) == 6
+    assert design_orders(["x", "y"], "williams") == [("x", "y"), ("y", "x")]
+    assert design_orders(ABC, "latin") == [("A", "B", "C"), ("B", "C", "A"), ("C", "A", "B")]
+    assert design_orders(ABC, "random") is None
+    assert balance({"p1": 0}, ABC, "random") is None
+
+
+def test_balance_counts_participants_per_order_and_picks_the_next_slot():
+    empty = balance({}, ABC, "latin")
+    assert empty.counts == [0, 0, 0] and empty.balanced and empty.next_slot == 0
+    assert empty.duplicates == ()
+    in_order = balance({"p1": 0, "p2": 1, "p3": 2}, ABC, "latin")
+    assert in_order.counts == [1, 1, 1] and in_order.balanced and in_order.next_slot == 3
+    # slot 4 is order 1 again: the next enrolment evens order 0 out at slot 3, not slot 5
+    ahead = balance({"p1": 0, "p2": 1, "p3": 2, "p4": 4}, ABC, "latin")
+    assert ahead.counts == [1, 2, 1] and ahead.balanced and ahead.next_slot == 3
+    # slot 3 is order 0's second: orders 1 and 2 are short, and slot 1 is the lowest free one
+    skewed = balance({"p2": 3, "p1": 0}, ABC, "latin")
+    assert skewed.counts == [2, 0, 0] and not skewed.balanced and skewed.next_slot == 1
+    # six Williams orders: slot 6 is order 0's second; order 1 (slot 1) is the first short one
+    wil = balance({f"p{s}": s for s in (0, 2, 3, 4, 5, 6)}, ABC, "williams")
+    assert wil.counts == [2, 0, 1, 1, 1, 1] and not wil.balanced and wil.next_slot == 1
+
+
+def test_balance_names_slots_held_twice_and_lists_members_by_slot():
+    b = balance({"p2": 3, "p1": 0, "p4": 1, "p3": 1}, ABC, "latin")
+    assert b == Balance(
+        ((("A", "B", "C"), ("p1", "p2"), (0, 3)),
+         (("B", "C", "A"), ("p3", "p4"), (1, 1)),
+         (("C", "A", "B"), (), ())),
+        2, ((1, ("p3", "p4")),))
+    assert not b.balanced  # counts 2, 2, 0 and a slot held twice
+    assert not balance({"p1": 0, "p2": 0, "p3": 1, "p4": 2}, ABC, "latin").balanced
+    assert b.to_json() == {
+        "cycle": 3, "balanced": False, "next_slot": 2,
+        "orders": [{"order": ["A", "B", "C"], "participants": 2, "ids": ["p1", "p2"],
+                    "slots": [0, 3]},
+                   {"order": ["B", "C", "A"], "participants": 2, "ids": ["p3", "p4"],
+                    "slots": [1, 1]},
+                   {"order": ["C", "A", "B"], "participants": 0, "ids": [], "slots": []}],
+        "duplicate_slots": [{"slot": 1, "ids": ["p3", "p4"]}]}
+    assert balance({"p1": 0, "p2": 1, "p3": 2}, ABC, "latin").to_json()["balanced"] is True
