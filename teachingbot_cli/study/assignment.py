@@ -10,6 +10,7 @@ methods it needs two squares, i.e. 2·n sequences), a cyclic Latin square, or dr
 
 from __future__ import annotations
 
+import itertools
 from collections import defaultdict
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
@@ -196,7 +197,9 @@ def balance(slots: Mapping[str, int], methods: Sequence[str], counterbalance: st
     counts = [len(m) for m in members]
     fewest = min(counts)
     taken = set(by_slot)
-    next_slot = next(s for s in range(len(taken) + n + 1)
+    # the slots of a fewest order are endless and finitely many are taken: the search ends
+    # (bounding it by len(taken) + n fails when slots are held twice, as they may be here)
+    next_slot = next(s for s in itertools.count()
                      if s not in taken and counts[s % n] == fewest)
     return Balance(
         tuple((orders[r], tuple(p for p, _ in members[r]), tuple(s for _, s in members[r]))

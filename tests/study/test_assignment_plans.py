@@ -178,6 +178,14 @@ def test_balance_names_slots_held_twice_and_lists_members_by_slot():
         2, ((1, ("p3", "p4")),))
     assert not b.balanced  # counts 2, 2, 0 and a slot held twice
     assert not balance({"p1": 0, "p2": 0, "p3": 1, "p4": 2}, ABC, "latin").balanced
+    # members by slot, not by id; slot 0 held four times leaves order 1 the short one, and its
+    # slots 1, 3, 5 are taken: the next is 7
+    assert balance({"b": 0, "a": 3}, ABC, "latin").orders[0][1:] == (("b", "a"), (0, 3))
+    held = balance({"a": 0, "b": 0, "c": 0, "d": 0, "e": 1, "f": 3, "g": 5}, ["A", "B"],
+                   "williams")
+    assert held.counts == [4, 3] and held.next_slot == 7
+    assert held.duplicates == ((0, ("a", "b", "c", "d")),)
+    assert balance({"a": 0, "b": 0, "c": 1}, ["A", "B"], "williams").next_slot == 3
     assert b.to_json() == {
         "cycle": 3, "balanced": False, "next_slot": 2,
         "orders": [{"order": ["A", "B", "C"], "participants": 2, "ids": ["p1", "p2"],
