@@ -5,8 +5,9 @@ Data D_L = {(t_n, χ^{l,n})}: L writings of a stroke, each on the stroke's phase
 
     p(ξ) = Σ_z h_z N(ξ; μ_z, Σ_z),   ξ = [t, x, y],
 
-fitted by EM (scikit-learn's ``GaussianMixture``). Gaussian mixture regression (GMR) conditions
-it on t:
+fitted by EM: scikit-learn's ``GaussianMixture`` algorithm, compiled (:mod:`.em`; it agrees
+with scikit-learn to far below a micrometre, tested). Gaussian mixture regression (GMR)
+conditions it on t:
 
     h_z(t)  = h_z N(t; μ_z^t, Σ_z^tt) / Σ_k h_k N(t; μ_k^t, Σ_k^tt)         (responsibilities)
     μ̂_z(t) = μ_z^o + Σ_z^ot (Σ_z^tt)⁻¹ (t − μ_z^t)                       (component means)
@@ -27,7 +28,6 @@ worst) of a fully converged fit, against 0.17 mm (2.1 mm) for scikit-learn's def
 
 from __future__ import annotations
 
-import warnings
 from dataclasses import dataclass
 
 import numpy as np
@@ -36,6 +36,9 @@ from scipy.special import logsumexp
 from teachingbot_cli.errors import DataError, TBError
 from teachingbot_cli.style.checks import phase_array, writings_array
 from teachingbot_cli.style.config import StyleConfig
+from teachingbot_cli.style.em import NOT_PD as EM_NOT_PD
+from teachingbot_cli.style.em import OK as EM_OK
+from teachingbot_cli.style.em import em_full
 
 #: Every k-bin of the EM start must hold at least this many samples (d + 1 for ξ ∈ ℝ³) ...
 MIN_SAMPLES_PER_COMPONENT = 4
@@ -154,9 +157,6 @@ class StyleModel:
 
     def fit(self, writings: np.ndarray, t: np.ndarray | None = None) -> StyleModel:
         """Fit the GMM to D_L = {(t_n, χ^{l,n})} by EM from a phase-bin start."""
-        from sklearn.exceptions import ConvergenceWarning
-        from sklearn.mixture import GaussianMixture
-
         self._check_params()
         w = writings_array(writings, "style model")
         n_writings, n = w.shape[:2]
@@ -179,34 +179,33 @@ class StyleModel:
         scale = np.array([data[:, 0].std(), spatial, spatial])
         x = (data - offset) / scale
 
-        means0, precisions0, weights0 = self._phase_bin_start(x, data[:, 0], z)
-        gm = GaussianMixture(
-            n_components=z,
-            covariance_type="full",
-            reg_covar=self.reg_covar,
-            tol=self.tol,
-            max_iter=self.max_iter,
-            n_init=1,
-            init_params="random",  # overridden by the three *_init arguments; cheap
-            weights_init=weights0,
-            means_init=means0,
-            precisions_init=precisions0,
-            random_state=self.random_state,
-        )
-        with warnings.catch_warnings():
-            warnings.simplefilter("ignore", ConvergenceWarning)  # reported as converged_
-            gm.fit(x)
+        try:
+            means, precisions0, weights = self._phase_bin_start(x, data[:, 0], z)
+            # the start's precisions enter EM as their Cholesky factors, as scikit-learn's
+            # precisions_init does (Σ⁻¹ = L Lᵀ)
+            pchol = np.linalg.cholesky(precisions0)
+        except np.linalg.LinAlgError:
+            status, n_iter = EM_NOT_PD, 0
+        else:
+            status, n_iter, converged, lower, cov = em_full(
+                x, weights, means, pchol, float(self.reg_covar), float(self.tol),
+                int(self.max_iter))
+        if status != EM_OK:
+            raise DataError(
+                f"style model: a component's covariance is singular after {n_iter} EM "
+                f"iterations (Z = {z} components, {n_writings} writings of {n} waypoints); "
+                "raise [style] reg_covar or lower n_components")
 
         self.offset_ = offset
         self.scale_ = scale
         self.t_ = t
         self.n_writings_ = n_writings
-        self.weights_ = gm.weights_.copy()
-        self.means_ = offset + gm.means_ * scale
-        self.covariances_ = gm.covariances_ * scale[None, :, None] * scale[None, None, :]
-        self.n_iter_ = int(gm.n_iter_)
-        self.converged_ = bool(gm.converged_)
-        self.lower_bound_ = float(gm.lower_bound_)
+        self.weights_ = weights
+        self.means_ = offset + means * scale
+        self.covariances_ = cov * scale[None, :, None] * scale[None, None, :]
+        self.n_iter_ = int(n_iter)
+        self.converged_ = bool(converged)
+        self.lower_bound_ = float(lower)
         return self
 
     def _phase_bin_start(self, x: np.ndarray, t: np.ndarray, z: int):
