@@ -19,7 +19,7 @@ from teachingbot_cli.paths import cache_dir
 PACKAGE_DIR = Path(__file__).resolve().parent
 
 KERNEL_SOURCES = ("control/controller.py", "control/safety.py", "robot/interface.py",
-                  "robot/mujoco_sim.py", "robot/fr3.py", "style/em.py")
+                  "robot/mujoco_sim.py", "robot/fr3.py", "style/em.py", "learner/hand.py")
 """Every file that defines a compiled kernel or a layout one compiles in."""
 
 

@@ -24,8 +24,9 @@ The tick is one compiled kernel (numba) that also runs the safety layer
 (:mod:`teachingbot_cli.control.safety`) and writes the log row; the Python loop around it only
 calls the hand, then ticks and writes the torque. A simulated robot that offers
 ``fused_stepper`` runs the tick and its physics step in one native call instead (the same
-numbers, bit for bit); any other robot goes through ``read``/``write``. Nothing is allocated
-per tick.
+numbers, bit for bit), and a hand that offers a compiled force (``CompiledHand``, the simulated
+learner's) is called inside that call too; any other robot goes through ``read``/``write``.
+Nothing is allocated per tick.
 
 The kernels are compiled once and cached on disk (numba ``cache=True``, ~10 s otherwise), in a
 folder named by a digest of their sources (:mod:`teachingbot_cli.jit_cache`).
@@ -51,9 +52,11 @@ from teachingbot_cli.control.config import ControlConfig, ImpedanceConfig, Safet
 from teachingbot_cli.control.reference import Reference
 from teachingbot_cli.errors import DataError, TBError
 from teachingbot_cli.robot.interface import (
+    HAND_FAILED,
     N_JOINTS,
     STATE_LAYOUT,
     STATE_SIZE,
+    CompiledHand,
     ExternalLoop,
     FusedStepping,
     Hand,
@@ -777,10 +780,17 @@ def _run(robot: Robot, ref: np.ndarray, n_ticks: int, hand: Hand | None, setting
         # first tick then blends from nothing to the hold where the tip is, not from the origin)
         if np.all(np.isfinite(state.tip_pos)):
             mem[M_XD_OK:M_XD_OK + 3] = state.tip_pos
-        # a simulated robot may run the tick and its step in one native call (same results)
-        step = (robot.fused_stepper(ref, p, mem, events, log, tau, w, truth)
-                if isinstance(robot, FusedStepping) and truth is not None and not time_ticks
-                else None)
+        # a simulated robot may run the tick and its step in one native call (same results),
+        # and call a compiled hand in it too
+        step = None
+        if isinstance(robot, FusedStepping) and truth is not None and not time_ticks:
+            compiled = None
+            if isinstance(hand, CompiledHand):
+                with contextlib.suppress(Exception):  # if not, its force() runs (and may fail)
+                    compiled = hand.compiled_force()
+            step = robot.fused_stepper(ref, p, mem, events, log, tau, w, truth, hand=compiled)
+            if step is not None and compiled is not None:
+                hand, hand_f = None, np.zeros(3)  # the step writes the hand's force here
         while k < n_max:
             # the hand acts on the state of tick k, whatever torque the controller sends in it
             if hand is not None:
@@ -802,6 +812,14 @@ def _run(robot: Robot, ref: np.ndarray, n_ticks: int, hand: Hand | None, setting
             try:
                 if step is not None:
                     code = step(k, hand_f)
+                    if code == HAND_FAILED:  # as a failing Python hand: stop, no more force
+                        fault = f"the hand's compiled force failed at t = {k * dt:.3f} s"
+                        fault_rule, hand_f = sf.HAND_FAULT, no_force
+                        step.hand_off()
+                        if mem[M_STOP_RULE] < 0:
+                            _begin_stop(k, sf.HAND_FAULT, np.nan, np.nan, x_view, mem)
+                            mem[M_STOP_R] = np.nan
+                        code = step(k, hand_f)
                 else:
                     if time_ticks:
                         t0 = perf()

@@ -41,6 +41,23 @@ class Hand(Protocol):
     def end(self) -> None: ...
 
 
+@runtime_checkable
+class CompiledHand(Protocol):
+    """Optional: a hand whose ``force`` is also a compiled C function (the simulated learner's).
+
+    ``compiled_force()``, called between ``begin`` and ``end``, returns the address of
+    ``int64 force(double t, const double *x, const double *v, double *data, int64 n,
+    double *out)`` and its ``data`` (C-contiguous float64, ``n`` long, owned by the hand and
+    valid until ``end``). A robot whose step is compiled (``FusedStepping``) calls it every tick
+    in place of ``Hand.force(t, x, v)`` — the same arguments, the force written to ``out`` —
+    and must get the same force; a non-zero result is a failure of the hand (as an exception
+    from ``force`` is). Nothing of the hand's model crosses the interface: a pointer and an
+    array.
+    """
+
+    def compiled_force(self) -> tuple[int, np.ndarray]: ...
+
+
 @dataclass(frozen=True)
 class JointLimits:
     """Per-joint limits of the arm (FR3 specification): rad, rad/s, N·m, N·m/s.
@@ -164,16 +181,24 @@ class FusedStepping(Protocol):
     """Optional: a simulated robot that runs the controller's compiled tick and its own step
     in one native call per tick (``MujocoRobot``).
 
-    ``fused_stepper(ref, p, mem, events, logs, tau, w, truth_log)`` takes the controller's
-    arrays (as ``control.controller.tick`` does) and returns ``step(k, hand_force) -> code``,
-    which ticks, steps and writes truth row ``k``; or ``None`` when this configuration cannot
-    fuse. The results must equal those of ``read``/``write`` exactly; a real robot does not
+    ``fused_stepper(ref, p, mem, events, logs, tau, w, truth_log, hand=None)`` takes the
+    controller's arrays (as ``control.controller.tick`` does) and returns
+    ``step(k, hand_force) -> code``, which ticks, steps and writes truth row ``k``; or ``None``
+    when this configuration cannot fuse. With ``hand`` (a ``CompiledHand.compiled_force()``)
+    the step first calls the hand's function on the state of tick ``k`` and writes its force
+    into ``hand_force`` (returning ``HAND_FAILED`` before the tick if the hand fails);
+    ``step.hand_off()`` stops calling it. The results must equal those of ``read``/``write`` exactly; a real robot does not
     offer it (its loop is paced by the robot, not by the CPU).
     """
 
     def fused_stepper(self, ref: np.ndarray, p: np.ndarray, mem: np.ndarray,
                       events: np.ndarray, logs: np.ndarray, tau: np.ndarray, w: np.ndarray,
-                      truth_log: np.ndarray) -> Callable[[int, np.ndarray], int] | None: ...
+                      truth_log: np.ndarray, hand: tuple[int, np.ndarray] | None = None,
+                      ) -> Callable[[int, np.ndarray], int] | None: ...
+
+
+HAND_FAILED = -2
+"""A fused step's result when the compiled hand failed (the tick was not made)."""
 
 
 @runtime_checkable

@@ -38,9 +38,9 @@ from numba import carray, njit, types
 from numba.extending import intrinsic
 
 from teachingbot_cli.control.config import RobotConfig, SceneConfig
-from teachingbot_cli.control.controller import tick
+from teachingbot_cli.control.controller import P_DT, tick
 from teachingbot_cli.errors import RobotFault
-from teachingbot_cli.robot.interface import N_JOINTS, STATE_LAYOUT, RobotState
+from teachingbot_cli.robot.interface import HAND_FAILED, N_JOINTS, STATE_LAYOUT, RobotState
 from teachingbot_cli.robot.model import HANDLE_SITE, JOINT_NAMES, TIP_SITE, PinocchioArm, fr3_limits
 from teachingbot_cli.robot.scene import ARM_BODIES, WorkspaceFrame, build_scene
 
@@ -72,7 +72,8 @@ DIVERGENCE_WARNINGS = ("mjWARN_BADQPOS", "mjWARN_BADQVEL", "mjWARN_BADQACC", "mj
 """MuJoCo warnings after which it has reset the state: the simulation diverged."""
 
 OK, DIVERGED = 0, -1
-"""Results of a physics step (a fused step returns the controller's code or DIVERGED)."""
+"""Results of a physics step (a fused step returns the controller's code, DIVERGED or
+``robot.interface.HAND_FAILED``)."""
 
 
 # ----------------------------------------------------------------------------- MuJoCo's C API
@@ -119,6 +120,25 @@ def _i32_at(typingctx, address):
     def codegen(context, builder, signature, args):
         return builder.inttoptr(args[0], context.get_value_type(signature.return_type))
     return types.CPointer(types.int32)(types.intp), codegen
+
+
+@intrinsic
+def _call_hand(typingctx, fn, t, x, v, data, n, out):
+    """Call ``int64 fn(double t, double *x, double *v, double *data, int64 n, double *out)`` at
+    the address ``fn`` (``robot.interface.CompiledHand``); pointers as integers."""
+    sig = types.int64(types.intp, types.float64, types.intp, types.intp, types.intp, types.int64,
+                      types.intp)
+
+    def codegen(context, builder, signature, args):
+        from llvmlite import ir
+
+        f64p = ir.DoubleType().as_pointer()
+        i64 = ir.IntType(64)
+        fnty = ir.FunctionType(i64, [ir.DoubleType(), f64p, f64p, f64p, i64, f64p])
+        ptr = builder.inttoptr(args[0], fnty.as_pointer())
+        x_, v_, d_, o_ = (builder.inttoptr(a, f64p) for a in (args[2], args[3], args[4], args[6]))
+        return builder.call(ptr, [args[1], x_, v_, d_, args[5], o_])
+    return sig, codegen
 
 
 @njit(cache=True)
@@ -293,11 +313,19 @@ def _mat(views, i):
 
 
 @njit(cache=True)
-def _controlled_step(k, hand_ws, views, addr):
-    """The controller's tick on the current state, then the physics step: one native call.
-    Returns the tick's code, or DIVERGED (the truth row of that tick is then not written)."""
+def _controlled_step(k, hand_ws, views, addr, hand):
+    """The compiled hand's force (if ``hand[0]``, its function's address), the controller's
+    tick on the current state, then the physics step: one native call. Returns the tick's
+    code, DIVERGED (the truth row of that tick is then not written) or HAND_FAILED (nothing
+    was done)."""
     buf, tau, truth = _vec(views, V_BUF), _vec(views, V_TAU), _vec(views, V_TRUTH)
-    code = tick(k, buf, _mat(views, V_REF), _vec(views, V_P), _vec(views, V_MEM),
+    p = _vec(views, V_P)
+    if hand[0] != 0:
+        b = views[V_BUF, 0]
+        if _call_hand(hand[0], k * p[P_DT], b + 8 * S_POS, b + 8 * S_VEL, hand[1], hand[2],
+                      hand_ws.ctypes.data) != 0:
+            return HAND_FAILED
+    code = tick(k, buf, _mat(views, V_REF), p, _vec(views, V_MEM),
                 _mat(views, V_EVENTS), _mat(views, V_LOGS), tau, _vec(views, V_W))
     if _physics_step(tau, hand_ws, buf, truth, _vec(views, V_CONSTS), _vec(views, V_OWN), addr,
                      True) != OK:
@@ -445,14 +473,21 @@ class MujocoRobot:
         if not in_kernel:
             self._observe(first=False)
 
-    def fused_stepper(self, ref, p, mem, events, logs, tau, w, truth_log):
+    def fused_stepper(self, ref, p, mem, events, logs, tau, w, truth_log, hand=None):
         """``step(k, hand_force) -> code``: the controller's compiled tick (arguments as for
         ``control.controller.tick``) and this robot's step in one native call, with the truth
-        row k written to ``truth_log``; raises RobotFault if the simulation diverged. ``None``
-        when this configuration observes its state in Python (Coulomb contact, Pinocchio's
-        model quantities)."""
+        row k written to ``truth_log``; raises RobotFault if the simulation diverged. With
+        ``hand`` (``CompiledHand.compiled_force()``: address, data) the hand's function runs
+        first and writes ``hand_force``. ``None`` when this configuration observes its state in
+        Python (Coulomb contact, Pinocchio's model quantities)."""
         if not self._observes_in_kernel:
             return None
+        table = np.zeros(3, dtype=np.int64)
+        if hand is not None:
+            fn, data = hand
+            if data.dtype != np.float64 or not data.flags.c_contiguous or data.ndim != 1:
+                raise TypeError("compiled hand data: need a C-contiguous float64 vector")
+            table[:] = int(fn), data.ctypes.data, data.shape[0]
         arrays = [None] * V_SIZE
         arrays[V_REF], arrays[V_P], arrays[V_MEM], arrays[V_EVENTS] = ref, p, mem, events
         arrays[V_LOGS], arrays[V_TAU], arrays[V_W], arrays[V_TRUTH_LOG] = logs, tau, w, truth_log
@@ -461,11 +496,16 @@ class MujocoRobot:
         views, addr = _view_table(arrays), self._addr
 
         def step(k: int, hand_ws: np.ndarray) -> int:
-            code = _controlled_step(k, hand_ws, views, addr)
+            code = _controlled_step(k, hand_ws, views, addr, table)
             if code == DIVERGED:
                 raise self._divergence()
             return code
-        step.keep_alive = arrays  # the table holds raw addresses: the arrays must outlive it
+
+        def hand_off() -> None:
+            table[0] = 0
+        step.hand_off = hand_off
+        # the tables hold raw addresses: the arrays must outlive them
+        step.keep_alive = (arrays, hand)
         return step
 
     def _divergence(self) -> RobotFault:

@@ -1,10 +1,12 @@
-"""The simulation's fused step (controller tick + physics in one native call) computes exactly
-what the Robot protocol's read/write loop computes: same logs bit for bit, same stops."""
+"""The simulation's fused step (controller tick + physics in one native call, a compiled hand's
+force in it too) computes exactly what the Robot protocol's read/write loop computes: same logs
+bit for bit, same stops."""
 
 from __future__ import annotations
 
 import numpy as np
 import pytest
+from numba import carray, cfunc, types
 
 from teachingbot_cli.control import controller as C
 from teachingbot_cli.control import safety as sf
@@ -14,6 +16,7 @@ from teachingbot_cli.control.controller import (
     run_transparent_writing,
 )
 from teachingbot_cli.robot import evaluate as ev
+from teachingbot_cli.robot.interface import CompiledHand
 from teachingbot_cli.robot.mujoco_sim import MujocoRobot
 from tests.control.test_controller import PushingHand, WritingHand
 from tests.control.test_safety import HOME, BrokenHand, ProtocolOnly, line
@@ -128,3 +131,42 @@ def test_a_hand_force_of_the_wrong_shape_is_a_hand_fault(robot, settings):
     robot.reset_to_tip(HOME)
     g = run_guided_writing(robot, hold, ShapelessHand(), settings=settings)
     assert g.stop.rule == "hand_fault" and "shape (2,)" in g.stop.message
+
+
+@cfunc(types.int64(types.float64, types.CPointer(types.float64), types.CPointer(types.float64),
+                   types.CPointer(types.float64), types.int64, types.CPointer(types.float64)))
+def _pulse_then_fail(t, x, v, data, n, out):
+    """data = [fx, fy, fz, t0, t1, t_fail]: ForcePulse's force, then a failure from t_fail."""
+    d = carray(data, n)
+    if t >= d[5]:
+        return 1
+    on = d[3] <= t < d[4]
+    for a in range(3):
+        out[a] = d[a] if on else 0.0
+    return 0
+
+
+class CompiledBrokenHand(BrokenHand):
+    """BrokenHand with the same force as a compiled function (robot.interface.CompiledHand)."""
+
+    def compiled_force(self):
+        self.data = np.r_[self.f, self.t0, self.t1, 0.3]
+        return _pulse_then_fail.address, self.data
+
+
+def test_a_compiled_hand_that_fails_stops_as_a_python_hand_that_raises(robot, settings):
+    hold = ev.hold_reference(HOME, [1200.0] * 3, [70.0] * 3, 1.0, robot.dt)
+    compiled = CompiledBrokenHand([0.0, 2.0, 0.0], 0.1, 1.0)
+    assert isinstance(compiled, CompiledHand)
+    robot.reset_to_tip(HOME)
+    fused = run_guided_writing(robot, hold, compiled, settings=settings)
+    robot.reset_to_tip(HOME)
+    plain = run_guided_writing(ProtocolOnly(robot), hold, BrokenHand([0.0, 2.0, 0.0], 0.1, 1.0),
+                               settings=settings)
+    assert fused.stop_reason == plain.stop_reason == "hand_fault"
+    assert "compiled force failed at t = 0.300 s" in fused.stop.message
+    assert np.abs(fused.hand_force[:300, 1]).max() == 2.0
+    for name in ARRAYS:
+        np.testing.assert_array_equal(getattr(fused, name), getattr(plain, name), err_msg=name)
+    assert [(e.rule, e.kind, e.tick) for e in fused.events] == \
+        [(e.rule, e.kind, e.tick) for e in plain.events]

@@ -80,3 +80,43 @@ def test_a_novice_at_k_min_stays_within_the_safety_limits(paper_protocol, robot,
     g, _, _ = guided(paper_protocol, robot, lr, "木", st.model, 200, "木/teaching/0")
     assert g.completed, g.stop_reason
     assert np.abs(g.hand_force[:, :2]).max() <= lr.params.hand.max_active_n + 2.0
+
+
+class Interpreted(Recording):
+    """The learner's hand with its per-tick function run by the Python interpreter
+    (``hand_force.py_func``) instead of its compiled build."""
+
+    def force(self, t, x, v):
+        from teachingbot_cli.learner.hand import HAND_OK, hand_force
+
+        out = np.zeros(3)
+        assert hand_force.py_func(t, x[0], x[1], v[0], v[1], v[2], self.hand.data, out) == HAND_OK
+        return out
+
+
+def test_the_hand_compiled_into_the_fused_step_is_the_python_hand(paper_protocol, robot,
+                                                                   make_learner):
+    """The learner's hand called inside the simulation's native step (CompiledHand), the same
+    compiled function called from Python every tick, and that function interpreted by Python:
+    the same writing bit for bit, the same learning."""
+    from teachingbot_cli.robot.interface import CompiledHand
+
+    lr_c, lr_py, lr_i = make_learner("P1-1"), make_learner("P1-1"), make_learner("P1-1")
+    assert isinstance(lr_c.hand, CompiledHand)
+    out = []
+    for lr, wrap in ((lr_c, lambda h: h), (lr_py, Recording), (lr_i, Interpreted)):
+        strokes = Waypoints(tuple(lr.plan("木")), "m")
+        start = np.r_[strokes[0][0], paper_protocol.trajectory.pen_up_height_m]
+        ref = ev.fixed_stiffness_reference(paper_protocol, strokes, 600, 4.0, start)
+        robot.reset_to_tip(ref.x[0])
+        out.append(run_guided_writing(robot, ref, wrap(lr.hand), char="木", key="木/teaching/0",
+                                      settings=ev.settings_with(paper_protocol)))
+    fused = out[0]
+    assert fused.completed and np.abs(fused.hand_force).max() > 1.0
+    for other, lr in zip(out[1:], (lr_py, lr_i), strict=True):
+        for name in ("x", "v", "tau", "hand_force", "contact_force", "force_est"):
+            np.testing.assert_array_equal(getattr(fused, name), getattr(other, name),
+                                          err_msg=name)
+        for a, b in zip(lr_c.character("木").plan(), lr.character("木").plan(), strict=True):
+            np.testing.assert_array_equal(a, b)
+        assert lr_c.character("木").engagement == lr.character("木").engagement

@@ -60,7 +60,7 @@ def test_a_faulting_robot_is_a_one_line_error(tb, tmp_path, monkeypatch):
         real_write(self, tau)
 
     monkeypatch.setattr(MujocoRobot, "write", write)
-    monkeypatch.setattr(MujocoRobot, "fused_stepper", lambda self, *a: None)  # use write()
+    monkeypatch.setattr(MujocoRobot, "fused_stepper", lambda self, *a, **kw: None)  # use write()
     res = tb("robot", "demo", "--char", "一", "--out", str(tmp_path / "d.png"))
     assert_one_line_error(res, "robot faulted", "cartesian_reflex")
     assert res.exit_code == RobotFault.exit_code
