@@ -725,6 +725,12 @@ LOOP_WATCH: ContextVar[LoopWatch | None] = ContextVar("teachingbot_loop_watch", 
 """The loop's watcher in this thread, if any (set by ``teachingbot_cli.live``)."""
 
 
+FUSED_RUN_TICKS = 100
+"""Ticks a fused robot makes per native call when the loop has nothing to do in Python between
+ticks (a compiled hand or none): the per-tick crossing is gone, and a watcher's thread still
+gets the interpreter every 0.1 s of simulated time."""
+
+
 def loop_length(settings: ControlSettings, robot: Robot, n_ticks: int) -> int:
     """Rows the loop may need: the reference's ticks, a whole stop ramp and hold, two more."""
     dt = robot.dt
@@ -811,10 +817,14 @@ def _run(robot: Robot, ref: np.ndarray, n_ticks: int, hand: Hand | None, setting
                             set_force(no_force)
             try:
                 if step is not None:
-                    code = step(k, hand_f)
+                    if hand is None:  # nothing to do in Python per tick: many ticks a call
+                        k, code = step.run(k, min(n_max, k + FUSED_RUN_TICKS), n_ticks - 1,
+                                           hand_f)
+                    else:
+                        code = step(k, hand_f)
                     if code == HAND_FAILED:  # as a failing Python hand: stop, no more force
-                        fault = f"the hand's compiled force failed at t = {k * dt:.3f} s"
-                        fault_rule, hand_f = sf.HAND_FAULT, no_force
+                        hand_fault = f"the hand's compiled force failed at t = {k * dt:.3f} s"
+                        hand_f = no_force
                         step.hand_off()
                         if mem[M_STOP_RULE] < 0:
                             _begin_stop(k, sf.HAND_FAULT, np.nan, np.nan, x_view, mem)
@@ -836,6 +846,7 @@ def _run(robot: Robot, ref: np.ndarray, n_ticks: int, hand: Hand | None, setting
                         break  # a watcher asked to end (a transparent recording)
                     robot.read()
             except Exception as e:  # robot fault: record it, the robot can take no more commands
+                k = getattr(e, "tick", k)  # the tick of a fused run that failed
                 robot_fault = f"{type(e).__name__}: {e}"
                 sf.record(events, sf.ROBOT_FAULT, k, np.nan, np.nan)
                 if mem[M_STOP_RULE] < 0:

@@ -187,8 +187,13 @@ class FusedStepping(Protocol):
     when this configuration cannot fuse. With ``hand`` (a ``CompiledHand.compiled_force()``)
     the step first calls the hand's function on the state of tick ``k`` and writes its force
     into ``hand_force`` (returning ``HAND_FAILED`` before the tick if the hand fails);
-    ``step.hand_off()`` stops calling it. The results must equal those of ``read``/``write`` exactly; a real robot does not
-    offer it (its loop is paced by the robot, not by the CPU).
+    ``step.hand_off()`` stops calling it. ``step.run(k, k_end, r_last, hand_force) -> (k, code)``
+    makes ticks ``k``, ``k + 1``, … in one call until one returns DONE, RUNNING with the
+    reference index (``mem[M_R]``) at ``r_last``, or HAND_FAILED (that tick not made), or tick
+    ``k_end - 1`` is made; it returns the last tick's index and code (a divergence raises
+    as ``step`` does, the exception's ``tick`` naming the tick). The results must equal
+    those of ``read``/``write`` exactly; a real robot does not offer it (its loop is paced by
+    the robot, not by the CPU).
     """
 
     def fused_stepper(self, ref: np.ndarray, p: np.ndarray, mem: np.ndarray,

@@ -38,7 +38,7 @@ from numba import carray, njit, types
 from numba.extending import intrinsic
 
 from teachingbot_cli.control.config import RobotConfig, SceneConfig
-from teachingbot_cli.control.controller import P_DT, tick
+from teachingbot_cli.control.controller import DONE, M_R, P_DT, RUNNING, tick
 from teachingbot_cli.errors import RobotFault
 from teachingbot_cli.robot.interface import HAND_FAILED, N_JOINTS, STATE_LAYOUT, RobotState
 from teachingbot_cli.robot.model import HANDLE_SITE, JOINT_NAMES, TIP_SITE, PinocchioArm, fr3_limits
@@ -336,6 +336,22 @@ def _controlled_step(k, hand_ws, views, addr, hand):
     return code
 
 
+@njit(cache=True)
+def _controlled_run(k, k_end, r_last, hand_ws, views, addr, hand):
+    """``_controlled_step`` for ticks k, k+1, … in one native call, until a tick ends the
+    writing (DONE, or RUNNING with the reference index at ``r_last``), fails (DIVERGED,
+    HAND_FAILED: that tick was not made) or tick ``k_end - 1`` is made. Returns the last
+    tick's index and code."""
+    mem = _vec(views, V_MEM)
+    while True:
+        code = _controlled_step(k, hand_ws, views, addr, hand)
+        if code == DIVERGED or code == HAND_FAILED or code == DONE:
+            return k, code
+        if (code == RUNNING and mem[M_R] >= r_last) or k + 1 >= k_end:
+            return k, code
+        k += 1
+
+
 class MujocoRobot:
     """The simulated FR3 with pen in the writing scene (implements ``SimulatedRobot``)."""
 
@@ -478,8 +494,10 @@ class MujocoRobot:
         ``control.controller.tick``) and this robot's step in one native call, with the truth
         row k written to ``truth_log``; raises RobotFault if the simulation diverged. With
         ``hand`` (``CompiledHand.compiled_force()``: address, data) the hand's function runs
-        first and writes ``hand_force``. ``None`` when this configuration observes its state in
-        Python (Coulomb contact, Pinocchio's model quantities)."""
+        first and writes ``hand_force``. ``step.run(k, k_end, r_last, hand_force) -> (k, code)``
+        makes ticks k, k+1, … in one call (``_controlled_run``), for a loop with nothing to do in
+        Python per tick; its RobotFault names the tick that diverged (``tick``). ``None`` when this configuration observes its state in Python (Coulomb
+        contact, Pinocchio's model quantities)."""
         if not self._observes_in_kernel:
             return None
         table = np.zeros(3, dtype=np.int64)
@@ -501,9 +519,17 @@ class MujocoRobot:
                 raise self._divergence()
             return code
 
+        def run(k: int, k_end: int, r_last: int, hand_ws: np.ndarray) -> tuple[int, int]:
+            k, code = _controlled_run(k, k_end, r_last, hand_ws, views, addr, table)
+            if code == DIVERGED:
+                fault = self._divergence()
+                fault.tick = k  # the tick that diverged
+                raise fault
+            return k, code
+
         def hand_off() -> None:
             table[0] = 0
-        step.hand_off = hand_off
+        step.hand_off, step.run = hand_off, run
         # the tables hold raw addresses: the arrays must outlive them
         step.keep_alive = (arrays, hand)
         return step

@@ -170,3 +170,31 @@ def test_a_compiled_hand_that_fails_stops_as_a_python_hand_that_raises(robot, se
         np.testing.assert_array_equal(getattr(fused, name), getattr(plain, name), err_msg=name)
     assert [(e.rule, e.kind, e.tick) for e in fused.events] == \
         [(e.rule, e.kind, e.tick) for e in plain.events]
+
+
+class CompiledPulse(ev.ForcePulse):
+    """ForcePulse with the same force as a compiled function: the fused loop runs many ticks
+    a call (``step.run``)."""
+
+    def compiled_force(self):
+        self.data = np.r_[self.f, self.t0, self.t1, np.inf]
+        return _pulse_then_fail.address, self.data
+
+
+@pytest.mark.parametrize("f, t0", [([0.0, 2.0, 0.0], 0.1), ([0.0, 1e13, 0.0], 0.2505)])
+def test_a_fused_run_of_many_ticks_is_the_protocol_loop(robot, settings, f, t0):
+    """Ticks made many a call: the same writing, and a divergence in the middle of a call ends
+    it at the same tick as the read/write loop (a pulse too strong for MuJoCo at t0)."""
+    hold = ev.hold_reference(HOME, [1200.0] * 3, [70.0] * 3, 0.6, robot.dt)
+    robot.reset_to_tip(HOME)
+    fused = run_guided_writing(robot, hold, CompiledPulse(f, t0, 1.0), settings=settings)
+    robot.reset_to_tip(HOME)
+    plain = run_guided_writing(ProtocolOnly(robot), hold, ev.ForcePulse(f, t0, 1.0),
+                               settings=settings)
+    assert_identical(fused, plain)
+    if f[1] > 1e6:
+        assert fused.stop_reason == "robot_fault" and fused.n == 252  # tick 251 % 100 != 0
+        assert "diverged" in fused.stop.message
+    else:
+        assert fused.completed
+    robot.reset_to_tip(HOME)
