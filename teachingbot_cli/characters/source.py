@@ -85,23 +85,41 @@ def _unknown(char: str, where: str) -> DataError:
 
 
 class TarballSource:
-    """``package/<char>.json`` members of the hanzi-writer-data npm tarball."""
+    """``package/<char>.json`` members of the hanzi-writer-data npm tarball.
 
-    def __init__(self, path: str | os.PathLike[str], verify: bool = True):
+    A gzip stream cannot be seeked, so finding one member means decompressing the archive up to
+    it (~2 s for the 9,574 characters). The members are therefore indexed once into an
+    *index pack* in the cache (:func:`index_paths`): each member compressed on its own and
+    concatenated, plus a JSON table of (offset, length) per character. Both files are named by
+    the archive's SHA-1, so a different archive never reads another's index, and written
+    atomically, so concurrent sessions may build it at the same time. An unwritable cache only
+    costs the speed-up.
+    """
+
+    def __init__(self, path: str | os.PathLike[str], verify: bool = True,
+                 index_dir: str | os.PathLike[str] | None = None):
         self.path = Path(path)
         if not self.path.is_file():
             raise DataError(f"character data {self.path} not found: {HOW_TO_GET}")
+        self._digest: str | None = None
         if verify:
-            digest = sha1_of(self.path)
+            digest = self.digest
             if digest != TARBALL_SHA1:
                 raise DataError(
                     f"{self.path} has SHA-1 {digest}, expected {TARBALL_SHA1} for "
                     f"{PACKAGE} {VERSION}: delete it and run `tb data fetch` again"
                 )
+        self._index_dir = Path(index_dir) if index_dir is not None else None
         self.description = f"{PACKAGE} {VERSION} ({self.path.name})"
 
-    @cached_property
-    def _members(self) -> dict[str, bytes]:
+    @property
+    def digest(self) -> str:
+        if self._digest is None:
+            self._digest = sha1_of(self.path)
+        return self._digest
+
+    def _scan(self) -> dict[str, bytes]:
+        """Every single-character member, decompressed (the slow path: reads the archive)."""
         out: dict[str, bytes] = {}
         try:
             with tarfile.open(self.path, "r:gz") as tar:
@@ -117,14 +135,114 @@ class TarballSource:
             raise DataError(f"{self.path}: not a readable npm tarball ({e}): {HOW_TO_GET}") from None
         return out
 
+    @cached_property
+    def _index(self) -> _IndexPack | dict[str, bytes]:
+        pack_path, table_path = index_paths(self.digest, self._index_dir)
+        pack = _IndexPack.open(pack_path, table_path)
+        if pack is not None:
+            return pack
+        members = self._scan()
+        return _IndexPack.write(members, pack_path, table_path) or members
+
+    def _raw(self, char: str) -> bytes | None:
+        index = self._index
+        if isinstance(index, dict):
+            return index.get(char)
+        try:
+            return index.read(char)
+        except _DamagedIndex:  # rebuilt from the archive
+            members = self._scan()
+            self.__dict__["_index"] = _IndexPack.write(members, index.pack, index.table_path) \
+                or members
+            return members.get(char)
+
     def get(self, char: str) -> CharacterData:
-        raw = self._members.get(char)
+        raw = self._raw(char)
         if raw is None:
             raise _unknown(char, self.description)
         return CharacterData.from_json(char, json.loads(raw), f"{self.path}:{char}.json")
 
     def characters(self) -> list[str]:
-        return sorted(self._members)
+        index = self._index
+        return sorted(index if isinstance(index, dict) else index.table)
+
+
+INDEX_FORMAT = 1
+
+
+def index_paths(digest: str, folder: Path | None = None) -> tuple[Path, Path]:
+    """The index pack of the archive with SHA-1 ``digest``: (pack, table) in the cache."""
+    folder = folder if folder is not None else cache_dir() / "index"
+    stem = f"{PACKAGE}-{VERSION}-{digest}.v{INDEX_FORMAT}"
+    return folder / f"{stem}.pack", folder / f"{stem}.json"
+
+
+@dataclass(frozen=True)
+class _IndexPack:
+    """Members compressed one by one (zlib) into a pack; ``table[char] = (offset, length)``."""
+
+    pack: Path
+    table_path: Path
+    table: dict[str, tuple[int, int]]
+
+    @classmethod
+    def open(cls, pack: Path, table_path: Path) -> _IndexPack | None:
+        try:
+            doc = json.loads(table_path.read_text(encoding="utf-8"))
+            size = pack.stat().st_size
+        except (OSError, ValueError):
+            return None
+        if not isinstance(doc, dict) or doc.get("pack_bytes") != size:
+            return None  # stale or half-written: rebuilt
+        table = {c: (int(o), int(n)) for c, (o, n) in doc.get("members", {}).items()}
+        return cls(pack, table_path, table)
+
+    @classmethod
+    def write(cls, members: dict[str, bytes], pack: Path, table_path: Path) -> _IndexPack | None:
+        import zlib
+
+        table: dict[str, tuple[int, int]] = {}
+        chunks = []
+        offset = 0
+        for char in sorted(members):
+            blob = zlib.compress(members[char], 6)
+            table[char] = (offset, len(blob))
+            chunks.append(blob)
+            offset += len(blob)
+        tmp = None
+        try:
+            pack.parent.mkdir(parents=True, exist_ok=True)
+            for target, payload in ((pack, b"".join(chunks)), (table_path, json.dumps(
+                    {"pack_bytes": offset, "members": table}, ensure_ascii=False).encode())):
+                fd, tmp = tempfile.mkstemp(dir=pack.parent, prefix=target.name, suffix=".tmp")
+                with os.fdopen(fd, "wb") as f:
+                    f.write(payload)
+                os.chmod(tmp, 0o644)
+                os.replace(tmp, target)
+                tmp = None
+        except OSError:
+            if tmp is not None:
+                Path(tmp).unlink(missing_ok=True)
+            return None
+        return cls(pack, table_path, table)
+
+    def read(self, char: str) -> bytes | None:
+        import zlib
+
+        where = self.table.get(char)
+        if where is None:
+            return None
+        offset, length = where
+        try:
+            with self.pack.open("rb") as f:
+                f.seek(offset)
+                return zlib.decompress(f.read(length))
+        except (OSError, zlib.error):
+            raise _DamagedIndex(self.pack) from None
+
+
+class _DamagedIndex(Exception):
+    """The index pack cannot be read back (truncated, overwritten): it is rebuilt."""
 
 
 class GraphicsTxtSource:

@@ -65,3 +65,36 @@ def test_absent_character_and_missing_data_are_one_line_errors(tb, tmp_path):
     res = tb("--data", str(FIXTURE_DATA), "characters", "show", "鿿", "--out",
              str(tmp_path / "x.png"))
     assert_one_line_error(res, "鿿")
+
+
+def test_the_tarball_is_indexed_once_and_read_from_the_index(tmp_path, monkeypatch):
+    tgz = _tarball(tmp_path / "hanzi-writer-data-2.0.1.tgz", ["木", "口", "十"])
+    index = tmp_path / "index"
+    first = source.TarballSource(tgz, verify=False, index_dir=index)
+    assert first.get("木").strokes == source.DirectorySource(FIXTURE_DATA).get("木").strokes
+    pack, table = source.index_paths(source.sha1_of(tgz), index)
+    assert pack.is_file() and table.is_file()
+
+    def no_scan(self):
+        raise AssertionError("the archive was read again")
+
+    monkeypatch.setattr(source.TarballSource, "_scan", no_scan)
+    again = source.TarballSource(tgz, verify=False, index_dir=index)
+    assert again.characters() == ["十", "口", "木"]
+    assert again.get("口").n_strokes == 3
+    with pytest.raises(DataError, match="犬"):
+        again.get("犬")
+
+
+def test_a_damaged_or_unwritable_index_falls_back_to_the_archive(tmp_path):
+    tgz = _tarball(tmp_path / "hanzi-writer-data-2.0.1.tgz", ["木", "口"])
+    index = tmp_path / "index"
+    source.TarballSource(tgz, verify=False, index_dir=index).get("木")
+    pack, _ = source.index_paths(source.sha1_of(tgz), index)
+    size = pack.stat().st_size
+    pack.write_bytes(b"\0" * size)  # same size, garbage: only reading it shows the damage
+    assert source.TarballSource(tgz, verify=False, index_dir=index).get("木").n_strokes == 4
+    assert source.TarballSource(tgz, verify=False, index_dir=index).get("口").n_strokes == 3
+    blocked = tmp_path / "file-not-folder"
+    blocked.write_text("x", encoding="utf-8")
+    assert source.TarballSource(tgz, verify=False, index_dir=blocked / "sub").get("口").n_strokes == 3
