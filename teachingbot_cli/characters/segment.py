@@ -77,6 +77,21 @@ PROLONG_HEADING_PX = 8.0  # the heading of a path end is taken over its last 8 p
 EXPLAINED_PX = 3.0  # skeleton this close to a found stroke is explained by it
 SPUR_REACH = 2.5  # thinning spurs reach about two half-widths out of a stroke
 
+# What a doubtful or missing stroke's reason tells the operator to do.
+NO_INK_NEAR = ("no ink near where this stroke belongs: if it is on the paper, retake the "
+               "picture with the whole box in view and the ink dark enough; if not, the stroke "
+               "was not written")
+LOW_COVER_DO = ("if the stroke is whole on the paper, retake the picture (faint ink, glare or a "
+                "shadow); if it is broken or short on the paper, it is as written")
+FAR_DO = ("look at the figure (--figure): the stroke is misplaced, or another stroke or mark "
+          "was taken for it")
+SHARED_DO = "look at the figure (--figure): the two strokes run over each other"
+EXTRA_NEXT_TO = ("ink next to this stroke is explained by no stroke (an extra stroke?): look at "
+                 "the figure (--figure); marks on the paper outside the writing can be covered "
+                 "or erased and the picture retaken")
+IMPLAUSIBLE_DO = ("check that --char names the character written and that the picture shows "
+                  "it whole and upright")
+
 
 # ----------------------------------------------------------------------------- reading
 
@@ -242,8 +257,8 @@ def binarise_ink(grey: np.ndarray, config: SegmentationConfig) -> Binarised:
     t_flat, lo, hi = _otsu(flat)
     contrast = hi - lo
     if contrast < config.min_contrast:
-        raise DataError(f"the image holds no ink (contrast {contrast:.2f} < "
-                        f"{config.min_contrast:g}): is it a blank page?")
+        raise NoInk(f"the image holds no ink (contrast {contrast:.2f} < "
+                    f"{config.min_contrast:g})")
     spread = float(np.percentile(paper, 99) - np.percentile(paper, 1)) / contrast
     if spread > config.uneven_lighting:
         ink = flat <= t_flat
@@ -255,7 +270,7 @@ def binarise_ink(grey: np.ndarray, config: SegmentationConfig) -> Binarised:
     n, labels, stats, _ = cv2.connectedComponentsWithStats(ink.astype(np.uint8), connectivity=8)
     areas = stats[1:, cv2.CC_STAT_AREA]
     if n <= 1:
-        raise DataError("the image holds no ink: is it a blank page?")
+        raise NoInk("the image holds no ink")
     keep = np.zeros(n, dtype=bool)
     keep[1:] = areas >= config.speck_fraction * areas.sum()
     ink = keep[labels]
@@ -357,24 +372,50 @@ class ExtractedWriting:
     waypoints: Waypoints = field(repr=False)
     statuses: tuple[StrokeStatus, ...]
     normalised_image: np.ndarray = field(repr=False)
-    frame: Frame
+    frame: str
     binarisation: str
     transform: np.ndarray = field(repr=False)
     registration: np.ndarray = field(repr=False)
     unexplained_px: float
     issues: tuple[str, ...] = ()
+    no_ink: bool = False
+    #: image pixels → normalised pixels as a 3×3 homography (None: the 2×3 ``transform``)
+    homography: np.ndarray | None = field(default=None, repr=False)
+    #: what was detected in a photo (markers, sheet, box, label, turn); see ``characters.photo``
+    detection: dict = field(default_factory=dict, repr=False)
 
     @property
     def ok(self) -> bool:
         """True only if every stroke was found and no ink is left unexplained."""
-        return all(s.status == "found" for s in self.statuses) and not self.issues
+        return not self.no_ink and all(s.status == "found" for s in self.statuses) \
+            and not self.issues
+
+    @property
+    def status(self) -> str:
+        """``no_ink`` (nothing written), ``ok``, ``incomplete`` (a stroke missing) or
+        ``doubtful`` (every stroke seen, not all cleanly)."""
+        if self.no_ink:
+            return "no_ink"
+        if self.ok:
+            return "ok"
+        return "incomplete" if any(s.status == "missing" for s in self.statuses) else "doubtful"
+
+    @property
+    def pixel_to_box(self) -> np.ndarray:
+        """Image pixels → normalised S×S pixels, 3×3 (continuous pixel frames)."""
+        if self.homography is not None:
+            return self.homography
+        return np.vstack([self.transform, [0.0, 0.0, 1.0]])
 
     def as_dict(self) -> dict:
         return {
             "char": self.char,
+            "status": self.status,
             "ok": self.ok,
             "frame": self.frame,
             "binarisation": self.binarisation,
+            "pixel_to_box": np.round(self.pixel_to_box, 9).tolist(),
+            "detection": self.detection,
             "unexplained_px": round(self.unexplained_px, 2),
             "issues": list(self.issues),
             "strokes": [
@@ -506,24 +547,82 @@ def extract_writing(image: np.ndarray, reference: ReferenceCharacter, frame: Fra
                     config: SegmentationConfig | None = None) -> ExtractedWriting:
     """A learner's image of ``reference.char`` → per-stroke waypoints and statuses.
 
-    Raises a one-line DataError for an unsupported image, or one without ink.
+    A page with nothing written on it (no contrast, or nothing but specks) comes back as
+    ``no_ink`` with every stroke missing. Raises a one-line DataError for an unsupported image
+    (or one that is mostly ink).
     """
-    import cv2
-
     cfg = config or SegmentationConfig()
     size = reference.image_size
     grey = to_grey(image)
-    binar = binarise_ink(grey, cfg)
-    ref_box = reference.ink_bbox()
-    coverage, transform = normalise(binar.ink, size, frame, ref_box)
+    try:
+        binar = binarise_ink(grey, cfg)
+    except NoInk as e:
+        return no_ink_writing(reference, frame, str(e))
+    if specks_only(binar.ink, SPECK_EXTENT * min(grey.shape)):
+        return no_ink_writing(reference, frame, "the page holds only specks, no writing")
+    coverage, transform = normalise(binar.ink, size, frame, reference.ink_bbox())
+    return segment_coverage(coverage, reference, cfg, frame, binar.method, transform)
+
+
+class NoInk(DataError):
+    """Nothing is written on the page (it is not an error of the input: the status is no_ink)."""
+
+
+SPECK_EXTENT = 0.02  # an ink blob spanning less than 2 % of the image's side is a speck
+
+
+def specks_only(ink: np.ndarray, min_extent_px: float) -> bool:
+    """True if no ink blob spans ``min_extent_px`` or more (a blank page with dust on it: every
+    blob is small, so the share-of-all-ink rule cannot drop them)."""
+    import cv2
+
+    n, _, stats, _ = cv2.connectedComponentsWithStats(ink.astype(np.uint8), connectivity=8)
+    if n <= 1:
+        return True
+    extent = np.maximum(stats[1:, cv2.CC_STAT_WIDTH], stats[1:, cv2.CC_STAT_HEIGHT])
+    return bool(extent.max() < min_extent_px)
+
+
+def no_ink_writing(reference: ReferenceCharacter, frame: str, why: str,
+                   detection: dict | None = None, homography: np.ndarray | None = None
+                   ) -> ExtractedWriting:
+    """The result for a page without writing: every stroke missing, status ``no_ink``."""
+    size = reference.image_size
+    reason = (f"no ink: {why}; if the participant wrote, retake the picture with the writing "
+              "dark and in view, otherwise record the writing as not done")
+    statuses = tuple(StrokeStatus("missing", 0.0, reason) for _ in range(reference.n_strokes))
+    nan = Waypoints(tuple(np.full((c, 2), np.nan) for c in reference.counts), "px")
+    eye = np.hstack([np.eye(2), np.zeros((2, 1))])
+    return ExtractedWriting(reference.char, nan, statuses, np.full((size, size), 255, np.uint8),
+                            frame, "none", eye, eye, 0.0, (reason,), True, homography,
+                            detection or {})
+
+
+def segment_coverage(coverage: np.ndarray, reference: ReferenceCharacter,
+                     cfg: SegmentationConfig, frame: str, binarisation: str,
+                     transform: np.ndarray, bridge_px: float = 0.0) -> ExtractedWriting:
+    """Steps 4–5 of the module docstring on the S×S ink coverage (``normalise``'s output):
+    thin, register, find and judge every stroke. ``bridge_px`` > 0 first joins facing stroke
+    ends across dry-pen gaps up to that length (:func:`bridge_gaps`)."""
+    import cv2
+
+    size = reference.image_size
     ink = coverage >= 0.5
     if not ink.any():
         raise DataError("no ink is left after normalising the image to "
                         f"{size}×{size}: the writing is too faint or too small")
+    thinned = skeleton.thin(ink, "guo_hall")
     normalised_image = np.round(255 * (1.0 - coverage)).astype(np.uint8)
+    if bridge_px > 0:
+        bridged = bridge_gaps(ink, bridge_px, thinned)
+        if bridged is not ink:
+            ink = bridged
+            thinned = skeleton.thin(ink, "guo_hall")
+            normalised_image = np.minimum(normalised_image, np.where(ink, 0, 255).astype(np.uint8))
     radius = cv2.distanceTransform(ink.astype(np.uint8), cv2.DIST_L2, 5)
-    graph = skeleton.skeleton_graph(skeleton.thin(ink, "guo_hall"))
+    graph = skeleton.skeleton_graph(thinned)
 
+    ref_box = reference.ink_bbox()
     ref_wp = reference.waypoints
     reg = register.register_to_skeleton(ref_wp, graph.uv, ref_box, ink_bbox(ink))
     registered = [register.apply(reg.matrix, s) for s in ref_wp]
@@ -546,8 +645,7 @@ def extract_writing(image: np.ndarray, reference: ReferenceCharacter, frame: Fra
         if len(p) < 2:
             dense_found.append(None)
             strokes_out.append(np.full((n_k, 2), np.nan))
-            statuses.append(StrokeStatus("missing", 0.0, "no ink near the registered stroke's "
-                                         "first or last half"))
+            statuses.append(StrokeStatus("missing", 0.0, NO_INK_NEAR))
             continue
         pts = skeleton.smooth(graph.uv[p], reference.extraction.smoothing_px)
         deg = graph.degrees()
@@ -564,19 +662,85 @@ def extract_writing(image: np.ndarray, reference: ReferenceCharacter, frame: Fra
         s = statuses[k]
         if s.status == "found":
             statuses[k] = StrokeStatus("doubtful", min(s.score, cfg.found_score - 1e-3),
-                                       "ink next to this stroke is explained by no stroke "
-                                       "(an extra stroke?)")
+                                       EXTRA_NEXT_TO)
     if reg.implausible:
         issues.append(reg.implausible)
         statuses = [StrokeStatus("doubtful" if s.status == "found" else s.status,
                                  min(s.score, cfg.found_score - 1e-3),
-                                 s.reason or reg.implausible) for s in statuses]
+                                 s.reason or f"{reg.implausible}: {IMPLAUSIBLE_DO}")
+                    for s in statuses]
     for k, s in enumerate(statuses):
         if s.status == "missing":
             strokes_out[k] = np.full((len(registered[k]), 2), np.nan)
     return ExtractedWriting(
         reference.char, Waypoints(tuple(strokes_out), "px"), tuple(statuses),
-        normalised_image, frame, binar.method, transform, reg.matrix, unexplained, tuple(issues))
+        normalised_image, frame, binarisation, transform, reg.matrix, unexplained, tuple(issues))
+
+
+def bridge_gaps(ink: np.ndarray, max_px: float, thinned: np.ndarray | None = None,
+                max_turn_deg: float = 35.0) -> np.ndarray:
+    """Join stroke ends that face each other across a gap of at most ``max_px`` (a dry pen).
+
+    Only an *end* facing another *end* is joined: each end's tangent (over its last 4 px of
+    skeleton) must point within ``max_turn_deg`` of the other end, and the two must belong to
+    different pieces of ink. A stroke that stops short of another stroke's side (a learner's
+    unjoined 口 corner) has no facing end there and is left alone. The gap is filled with a
+    line as wide as the thinner end. Returns ``ink`` itself when nothing was joined.
+    """
+    import cv2
+
+    graph = skeleton.skeleton_graph(thinned if thinned is not None
+                                    else skeleton.thin(ink, "guo_hall"))
+    if graph.n < 2:
+        return ink
+    deg = graph.degrees()
+    ends = np.flatnonzero(deg == 1)
+    if len(ends) < 2:
+        return ink
+    n_lab, labels = cv2.connectedComponents(ink.astype(np.uint8), connectivity=8)
+    radius = cv2.distanceTransform(ink.astype(np.uint8), cv2.DIST_L2, 5)
+    uv = graph.uv
+    adj = graph.adjacency
+    tangents = []
+    for e in ends:  # walk 4 px into the skeleton from the end
+        cur, prev, walked = int(e), -1, 0.0
+        while walked < 4.0:
+            nbrs = [int(x) for x in adj.indices[adj.indptr[cur]:adj.indptr[cur + 1]] if x != prev]
+            if len(nbrs) != 1:
+                break
+            walked += float(np.linalg.norm(uv[nbrs[0]] - uv[cur]))
+            prev, cur = cur, nbrs[0]
+        v = uv[e] - uv[cur]
+        nv = float(np.linalg.norm(v))
+        tangents.append(v / nv if nv > 0 else v)
+    cos_max = np.cos(np.radians(max_turn_deg))
+    out = ink.astype(np.uint8).copy()
+    used: set[int] = set()
+    pairs = []
+    pe = uv[ends]
+    lab = labels[graph.rc[ends, 0], graph.rc[ends, 1]]
+    tan = np.array(tangents)
+    gap = pe[None, :, :] - pe[:, None, :]  # i → j
+    dist = np.linalg.norm(gap, axis=2)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        g = gap / dist[..., None]
+        facing = ((np.einsum("ik,ijk->ij", tan, g) >= cos_max)
+                  & (np.einsum("jk,ijk->ij", tan, -g) >= cos_max))
+    cand = np.argwhere(np.triu(facing & (dist > 0) & (dist <= max_px)
+                               & (lab[:, None] != lab[None, :]), 1))
+    pairs = [(float(dist[i, j]), int(i), int(j)) for i, j in cand]
+    if not pairs:
+        return ink
+    for _d, i, j in sorted(pairs):
+        if i in used or j in used:
+            continue
+        used |= {i, j}
+        a, b = ends[i], ends[j]
+        w = max(1, int(round(2 * min(radius[tuple(graph.rc[a])], radius[tuple(graph.rc[b])]))))
+        pa = tuple(int(v) for v in graph.rc[a][::-1])
+        pb = tuple(int(v) for v in graph.rc[b][::-1])
+        cv2.line(out, pa, pb, 1, w, cv2.LINE_8)
+    return out.astype(bool)
 
 
 def _extend_ends(points: np.ndarray, ink: np.ndarray, end_radius: list[float],
@@ -619,11 +783,11 @@ def _judge(statuses: list[StrokeStatus], found: list[np.ndarray | None],
             out[k] = StrokeStatus("found", score)
             continue
         worst = min((cover, f"covers only {cover:.0%} of the registered reference stroke "
-                     "(low ink coverage)"),
+                     f"(low ink coverage): {LOW_COVER_DO}"),
                     (inside, f"{1 - inside:.0%} of its path is far from the registered "
-                     "reference stroke"),
+                     f"reference stroke: {FAR_DO}"),
                     (1.0 - overlap_penalty, f"shares {shared:.0%} of its path with stroke "
-                     f"{partner + 1}"))[1]
+                     f"{partner + 1}: {SHARED_DO}"))[1]
         status: Status = "doubtful" if score >= cfg.doubtful_score else "missing"
         out[k] = StrokeStatus(status, score, worst)
     return out

@@ -142,12 +142,23 @@ def bad_files(tmp_path):
 
 @pytest.mark.parametrize("kind, needle", [
     ("empty", "empty"), ("corrupt", "corrupt"), ("text", "not an image"),
-    ("blank", "no ink"), ("no ink", "no ink"), ("truncated", "corrupt"),
+    ("truncated", "corrupt"),
     ("folder", "directory"), ("missing", "not found"),
 ])
 def test_extract_bad_images_are_one_line_errors(tb, bad_files, kind, needle):
     res = tb("characters", "extract", str(bad_files[kind]), "--char", "木")
     assert_one_line_error(res, needle)
+
+
+@pytest.mark.parametrize("kind", ["blank", "no ink"])
+def test_extract_a_blank_page_is_no_ink_not_an_error(tb, bad_files, kind):
+    res = tb("characters", "extract", str(bad_files[kind]), "--char", "木", "--json")
+    assert res.exit_code == 0, res.stderr
+    doc = json.loads(res.stdout)
+    assert doc["status"] == "no_ink" and not doc["ok"]
+    assert [s["status"] for s in doc["strokes"]] == ["missing"] * 4
+    strict = tb("characters", "extract", str(bad_files[kind]), "--char", "木", "--strict")
+    assert strict.exit_code == 1 and "no_ink" in strict.stdout
 
 
 @pytest.mark.parametrize("args, needle", [

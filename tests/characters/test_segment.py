@@ -167,13 +167,35 @@ def test_thin_pen_lines_on_a_large_scan_are_found(refs):
         assert all(_within(writing, list(ref.medians_px), 1.5)), c
 
 
-@pytest.mark.parametrize("name", ["white", "grey noise", "gradient", "black", "tiny"])
-def test_images_without_writing_are_one_line_errors(refs, name):
+def _blank_pages():
     rng = np.random.default_rng(1)
-    images = {
+    specks = np.full((400, 400), 245, np.uint8)
+    for _ in range(12):  # dust: each blob is all there is, so no share-of-ink rule drops it
+        cv2.circle(specks, (int(rng.uniform(0, 400)), int(rng.uniform(0, 400))), 1, 40, -1)
+    return {
         "white": np.full((128, 128), 255, np.uint8),
         "grey noise": np.clip(rng.normal(200, 6, (300, 300)), 0, 255).astype(np.uint8),
         "gradient": np.tile(np.linspace(120, 250, 256), (256, 1)).astype(np.uint8),
+        "specks": specks,
+    }
+
+
+@pytest.mark.parametrize("name", ["white", "grey noise", "gradient", "specks"])
+@pytest.mark.parametrize("frame", ["box", "ink"])
+def test_a_blank_page_is_no_ink_with_every_stroke_missing(refs, name, frame):
+    image = _blank_pages()[name]
+    if frame == "box" and image.shape[0] != image.shape[1]:
+        pytest.skip("the box frame needs a square image")
+    w = extract_writing(image, refs["口"], frame=frame)
+    assert w.no_ink and w.status == "no_ink" and not w.ok
+    assert [s.status for s in w.statuses] == ["missing"] * 3
+    assert all("retake" in s.reason for s in w.statuses)
+    assert all(np.isnan(s).all() for s in w.waypoints)
+
+
+@pytest.mark.parametrize("name", ["black", "tiny"])
+def test_images_that_cannot_hold_a_writing_are_one_line_errors(refs, name):
+    images = {
         "black": np.zeros((128, 128), np.uint8),
         "tiny": np.zeros((4, 4), np.uint8),
     }

@@ -1,0 +1,816 @@
+"""Learner writings from photos and scans: find the box, rectify it, clean it, then segment.
+
+``frame="auto"`` tries, in order:
+
+1. **markers** (:mod:`~teachingbot_cli.characters.sheet`): the ArUco markers of a printed
+   practice sheet give the box's homography — position, size, perspective and which way is up
+   — and its QR label names the writing;
+2. **sheet**: without markers, the paper is found against the desk (a large, bright, unsaturated
+   region with four sides), its perspective is undone and it is turned upright (portrait);
+3. **box**: inside the sheet (or the whole picture when the paper fills it) the printed writing
+   box — the largest square outline, e.g. the outer square of 田字格/米字格 practice paper —
+   gives the homography; without one, the frame is the writing's own extent (**ink**), where
+   position and size are normalised away (as ``characters.segment``'s ``frame="ink"``).
+
+The box is then warped to ``WORK_PX``² pixels and cleaned:
+
+- **light**: each colour channel is divided by the paper's brightness (a grey closing wider than
+  any stroke, blurred), which flattens uneven light and soft shadows;
+- **printed grids**: the ink map is the *brightest* of the three flattened channels. Pens
+  (black, blue, graphite) absorb across the spectrum; practice grids are printed in one
+  saturated colour (red, green, light blue) that stays bright in its own channel. Grey or
+  black thin straight lines across the box (squared paper) are found as long straight segments
+  (Hough) and removed where the ink is no wider than the line; the box's own border is masked;
+- **ink**: a hysteresis threshold — a strong threshold from Otsu's method on the darkness and
+  the paper noise, kept ink grows into weaker pixels next to it — so faint pens and dry-pen
+  streaks stay whole without the paper's texture coming in; blobs smaller than
+  ``SPECK_MM`` are dust. Nothing but dust: **no_ink**.
+
+A writing much smaller than the reference is segmented in a zoomed frame and mapped back into
+the box, so that the tolerances of the segmentation keep their meaning. Facing stroke ends
+across a dry-pen gap are joined (:func:`~teachingbot_cli.characters.segment.bridge_gaps`).
+Without markers a photo's orientation is judged from the sheet's shape and, for what the shape
+cannot tell (0° or 180°, or any turn of a square crop), from how well the reference fits the
+writing turned each way; a turn is applied only when it fits clearly better, and a sheet lying
+sideways whose writing cannot tell up from down is refused.
+
+Every decision is recorded in ``ExtractedWriting.detection``; ``pixel_to_box`` maps the
+photo's pixels to the S×S box frame the waypoints are in.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from teachingbot_cli.characters import register, segment, sheet, skeleton
+from teachingbot_cli.characters.config import SegmentationConfig
+from teachingbot_cli.characters.reference import ReferenceCharacter, ink_bbox
+from teachingbot_cli.errors import DataError
+
+FRAMES = ("auto", "markers", "box", "ink")
+WORK_PX = 512  # the box is cleaned at 512² px (2.6 px/mm for a 200 mm box)
+SHEET_PX = 1100  # long side of the rectified sheet searched for a box
+FIND_PX = 720  # long side of the copy the sheet is looked for in
+SPECK_MM = 2.0  # ink blobs spanning less than this are dust
+DOT_WIDTHS = 3.0  # ... and so are blobs shorter than 3 pen widths (a pen's dot is longer)
+NO_INK_MM = 5.0  # a writing has at least one blob spanning this
+BORDER_MASK = 0.012  # share of the box side masked along its printed border
+ZOOM_BELOW = 0.6  # a writing whose ink box is below 0.6 of the reference's is zoomed
+GAP_PX = 6.0  # dry-pen gaps up to 6 px (S = 128) are bridged between facing stroke ends
+TURN_GAIN = 0.8  # a turn is taken when it fits with ≤ 0.8 of the residual as photographed
+PAPER_RATIOS = {"a4": 297 / 210, "letter": 279.4 / 215.9}
+
+
+class Refused(DataError):
+    """The photo cannot be read honestly (wrong writing, sideways, several boxes, …)."""
+
+
+@dataclass
+class Located:
+    """Where the writing is: ``to_work`` maps image pixels to the work image's pixels."""
+
+    frame: str
+    work: np.ndarray  # BGR float32 [0, 1]
+    to_work: np.ndarray  # 3×3
+    work_to_box: np.ndarray | None  # 3×3 work px → S px (None in the ink frame)
+    detection: dict = field(default_factory=dict)
+    label: sheet.SheetLabel | None = None
+    rotation_known: bool = False
+    border_mask: bool = False
+
+
+# --------------------------------------------------------------------------- helpers
+
+def prepare(image: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Any supported image → (BGR uint8, grey uint8), alpha composited over white paper.
+
+    uint8 pictures (what cameras and scanners give) are only converted by OpenCV; other types
+    and layouts go through :func:`~teachingbot_cli.characters.segment.to_grey`'s checks.
+    """
+    import cv2
+
+    a = np.asarray(image)
+    if a.dtype == np.uint8 and a.ndim == 3 and a.shape[2] == 3 and min(a.shape[:2]) >= segment.MIN_SIDE:
+        return a, cv2.cvtColor(a, cv2.COLOR_BGR2GRAY)
+    if a.dtype == np.uint8 and a.ndim == 2 and min(a.shape) >= segment.MIN_SIDE:
+        return cv2.cvtColor(a, cv2.COLOR_GRAY2BGR), a
+    grey = segment.to_grey(a)  # validates type, range, channels and size
+    if a.ndim == 2 or a.shape[2] in (1, 2):
+        g8 = np.clip(grey * 255 + 0.5, 0, 255).astype(np.uint8)
+        return cv2.cvtColor(g8, cv2.COLOR_GRAY2BGR), g8
+    scale = 255.0 if a.dtype == np.uint8 else 65535.0 if a.dtype == np.uint16 else 1.0
+    f = a[..., :3].astype(np.float32) / scale
+    if a.shape[2] == 4:
+        alpha = a[..., 3:4].astype(np.float32) / scale
+        f = alpha * f + (1.0 - alpha)
+    bgr = np.clip(f * 255 + 0.5, 0, 255).astype(np.uint8)
+    return bgr, cv2.cvtColor(bgr, cv2.COLOR_BGR2GRAY)
+
+
+def _grey8(bgr: np.ndarray) -> np.ndarray:
+    import cv2
+
+    if bgr.dtype == np.uint8:
+        return cv2.cvtColor(bgr, cv2.COLOR_BGR2GRAY)
+    return cv2.cvtColor(np.clip(bgr * 255 + 0.5, 0, 255).astype(np.uint8), cv2.COLOR_BGR2GRAY)
+
+
+def _apply(h: np.ndarray, pts: np.ndarray) -> np.ndarray:
+    """Map (n, 2) points by a 3×3 homography."""
+    p = np.asarray(pts, float).reshape(-1, 2)
+    h = np.asarray(h, float)
+    q = p @ h[:2, :2].T + h[:2, 2]
+    z = p @ h[2, :2] + h[2, 2]
+    return q / z[:, None]
+
+
+def _warp(bgr: np.ndarray, to_work: np.ndarray, size: tuple[int, int]) -> np.ndarray:
+    """Warp the image by ``to_work`` (continuous frames) into ``size`` (w, h) as float32 [0, 1].
+
+    Only the source region is used; when it is much larger than the target it is area-filtered
+    down first, so that thin pen lines are averaged, not skipped.
+    """
+    import cv2
+
+    w, h = size
+    ih, iw = bgr.shape[:2]
+    inv = np.linalg.inv(to_work)
+    corners = _apply(inv, np.array([[0, 0], [w, 0], [w, h], [0, h]], float))
+    x0 = int(np.clip(np.floor(corners[:, 0].min()) - 4, 0, iw - 1))
+    y0 = int(np.clip(np.floor(corners[:, 1].min()) - 4, 0, ih - 1))
+    x1 = int(np.clip(np.ceil(corners[:, 0].max()) + 4, x0 + 1, iw))
+    y1 = int(np.clip(np.ceil(corners[:, 1].max()) + 4, y0 + 1, ih))
+    src = bgr[y0:y1, x0:x1]
+    m = to_work @ np.array([[1.0, 0, x0], [0, 1.0, y0], [0, 0, 1.0]])
+    span = max(np.linalg.norm(corners[1] - corners[0]), np.linalg.norm(corners[2] - corners[1]),
+               np.linalg.norm(corners[3] - corners[2]), np.linalg.norm(corners[0] - corners[3]))
+    factor = max(w, h) / max(span, 1.0)
+    if factor < 0.6:
+        small = sheet.shrink(src, factor / 0.8)
+        sx, sy = small.shape[1] / src.shape[1], small.shape[0] / src.shape[0]
+        m = m @ np.diag([1 / sx, 1 / sy, 1.0])
+        src = small
+    out = cv2.warpPerspective(src, sheet._continuous_to_opencv(m), (w, h),
+                              flags=cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE)
+    return out.astype(np.float32) / 255.0 if out.dtype == np.uint8 else out
+
+
+def _scale(factor_x: float, factor_y: float | None = None) -> np.ndarray:
+    return np.diag([factor_x, factor_x if factor_y is None else factor_y, 1.0])
+
+
+def _turn(k: int, w: float, h: float) -> np.ndarray:
+    """3×3 map of a picture ``w``×``h`` turned clockwise by k·90° (continuous frame)."""
+    k %= 4
+    if k == 0:
+        return np.eye(3)
+    if k == 1:
+        return np.array([[0, -1, h], [1, 0, 0], [0, 0, 1.0]])
+    if k == 2:
+        return np.array([[-1, 0, w], [0, -1, h], [0, 0, 1.0]])
+    return np.array([[0, 1, 0], [-1, 0, w], [0, 0, 1.0]])
+
+
+# --------------------------------------------------------------------------- locating
+
+def locate(image: np.ndarray, box_mm: float, size: int, frame: str = "auto",
+           key: str | None = None) -> Located:
+    """Find the writing box (or the writing) in a photo; see the module docstring."""
+    if frame not in FRAMES:
+        raise DataError(f"unknown frame {frame!r}: use {', '.join(FRAMES)}")
+    bgr, grey8 = prepare(image)
+    h, w = grey8.shape
+    detection: dict = {"image_px": [w, h]}
+    if frame == "box":  # the picture is the box
+        if abs(w / h - 1.0) > segment.BOX_ASPECT_TOLERANCE:
+            raise DataError(f"the image is {w}×{h}: frame 'box' expects the square character "
+                            "box (crop it to the box, or use frame 'auto' for a photo)")
+        to_work = _scale(WORK_PX / w, WORK_PX / h)
+        work = _warp(bgr, to_work, (WORK_PX, WORK_PX))
+        detection["method"] = "image is the box"
+        return Located("box", work, to_work, _scale(size / WORK_PX), detection)
+    if frame in ("auto", "markers"):
+        markers = sheet.detect_markers(grey8)
+        detection["markers"] = [m.as_dict() for m in markers]
+        if markers:
+            return _from_markers(bgr, grey8, markers, box_mm, size, key, detection)
+        if frame == "markers":
+            raise Refused("no sheet markers found in the photo: photograph the whole printed "
+                          "sheet (all four corner markers in view), or use --frame auto")
+    return _without_markers(bgr, grey8, box_mm, size, frame, key, detection)
+
+
+def _from_markers(bgr, grey8, markers, box_mm, size, key, detection) -> Located:
+    slots = sorted({m.slot for m in markers})
+    labels = {}
+    fixes = {}
+    for s in slots:
+        fix = sheet.locate_box(markers, s, box_mm, size)
+        if fix is None:
+            continue
+        fixes[s] = fix
+        labels[s] = sheet.read_label(grey8, fix.homography, box_mm, size)
+    if not fixes:
+        raise Refused("the sheet markers do not give a box: retake the photo with the sheet "
+                      "flat and its markers sharp")
+    slot = None
+    if key is not None:
+        wanted = sheet.base_key(key)
+        hits = [s for s, lab in labels.items() if lab is not None and lab.base_key == wanted]
+        if hits:
+            slot = hits[0]
+        elif len(fixes) == 1 and labels[next(iter(fixes))] is None:
+            slot = next(iter(fixes))
+        else:
+            shown = ", ".join(lab.key for lab in labels.values() if lab is not None) or "no label"
+            raise Refused(f"the photo shows writing {shown}, not {key}: photograph the sheet of "
+                          f"{key}")
+    elif len(fixes) == 1:
+        slot = next(iter(fixes))
+    else:
+        keys = ", ".join(labels[s].key if labels.get(s) else f"box {s + 1}" for s in fixes)
+        raise Refused(f"the photo shows {len(fixes)} writing boxes ({keys}): name the writing "
+                      "with --key, or photograph one box")
+    fix = fixes[slot]
+    label = labels.get(slot)
+    if label is not None and abs(label.box_mm - box_mm) > 0.5:
+        raise Refused(f"the sheet was printed for a {label.box_mm:g} mm box, the protocol's box "
+                      f"is {box_mm:g} mm: print the sheet with this protocol")
+    detection.update({"method": "markers", "slot": slot, "markers_used": len(fix.markers),
+                      "marker_rms_px": round(fix.rms_px, 3),
+                      "label": label.encode() if label else None})
+    # the homography from the markers → the work image (box at WORK_PX)
+    to_work = _scale(WORK_PX / size) @ fix.homography
+    work = _warp(bgr, to_work, (WORK_PX, WORK_PX))
+    box_img = _apply(np.linalg.inv(fix.homography),
+                     np.array([[0, 0], [size, 0], [size, size], [0, size]], float))
+    detection["box_corners_px"] = np.round(box_img, 2).tolist()
+    detection["turned_deg"] = _turn_of(fix.homography)
+    return Located("markers", work, to_work, _scale(size / WORK_PX), detection, label, True, True)
+
+
+def _turn_of(image_to_box: np.ndarray) -> int:
+    """How far (0, 90, 180, 270°, clockwise) the photo is turned from upright."""
+    c = _apply(np.linalg.inv(image_to_box), np.array([[64.0, 64.0], [64.0, 0.0]]))
+    up = c[1] - c[0]  # the box's "up" in the image
+    ang = np.degrees(np.arctan2(up[0], -up[1]))  # 0 when up is up, 90 when up points right
+    return int(round(ang / 90.0)) % 4 * 90
+
+
+# ---------------------------------------------------------------------- no markers
+
+def find_sheet(grey8: np.ndarray) -> np.ndarray | None:
+    """The paper's four corners (image px, continuous; TL, TR, BR, BL of the picture's view),
+    or None when no sheet stands out from a darker background (a scan, a close-up)."""
+    import cv2
+
+    h, w = grey8.shape
+    f = min(1.0, FIND_PX / max(h, w))
+    small = cv2.resize(grey8, (max(int(w * f), 1), max(int(h * f), 1)),
+                       interpolation=cv2.INTER_AREA) if f < 1 else grey8
+    sh, sw = small.shape
+    blur = cv2.GaussianBlur(small, (0, 0), 2.0)
+    t, mask = cv2.threshold(blur, 0, 255, cv2.THRESH_BINARY + cv2.THRESH_OTSU)
+    # the two classes must differ clearly: paper vs desk
+    lo, hi = blur[mask == 0], blur[mask > 0]
+    if lo.size == 0 or hi.size == 0 or float(hi.mean()) - float(lo.mean()) < 35:
+        return None
+    mask = cv2.morphologyEx(mask, cv2.MORPH_CLOSE, np.ones((9, 9), np.uint8))
+    mask = cv2.morphologyEx(mask, cv2.MORPH_OPEN, np.ones((5, 5), np.uint8))
+    n, labels, stats, _ = cv2.connectedComponentsWithStats(mask, connectivity=4)
+    if n <= 1:
+        return None
+    k = 1 + int(np.argmax(stats[1:, cv2.CC_STAT_AREA]))
+    area = stats[k, cv2.CC_STAT_AREA]
+    if area < 0.08 * sh * sw or area > 0.97 * sh * sw:
+        return None
+    comp = (labels == k).astype(np.uint8)
+    touches = (comp[0].any() + comp[-1].any() + comp[:, 0].any() + comp[:, -1].any())
+    if touches >= 3:
+        return None  # the paper fills the picture
+    contours, _ = cv2.findContours(comp, cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_NONE)
+    hull = cv2.convexHull(max(contours, key=cv2.contourArea))
+    quad = _quad_of(hull.reshape(-1, 2).astype(np.float64))
+    if quad is None:
+        return None
+    if cv2.contourArea(quad.astype(np.float32)) < 0.85 * area:
+        return None  # not four-sided (a partly hidden or folded sheet)
+    return (quad + 0.5) / f
+
+
+def _quad_of(hull: np.ndarray) -> np.ndarray | None:
+    """Four corners of a convex outline: approxPolyDP with a growing tolerance, refined by
+    fitting a line to each side's points."""
+    import cv2
+
+    peri = cv2.arcLength(hull.astype(np.float32).reshape(-1, 1, 2), True)
+    quad = None
+    for eps in (0.01, 0.02, 0.03, 0.05, 0.08):
+        approx = cv2.approxPolyDP(hull.astype(np.float32).reshape(-1, 1, 2), eps * peri, True)
+        if len(approx) == 4:
+            quad = approx.reshape(4, 2).astype(np.float64)
+            break
+    if quad is None:
+        return None
+    # order: TL, TR, BR, BL by the picture's axes
+    s, d = quad.sum(axis=1), quad[:, 0] - quad[:, 1]
+    quad = np.array([quad[np.argmin(s)], quad[np.argmax(d)], quad[np.argmax(s)], quad[np.argmin(d)]])
+    if len({tuple(q) for q in quad}) < 4:
+        return None
+    return quad
+
+
+def _lines_of_sides(points: np.ndarray, quad: np.ndarray, band: float) -> np.ndarray | None:
+    """Refine a quadrilateral by fitting a line to the ``points`` near each side."""
+    import cv2
+
+    lines = []
+    for i in range(4):
+        a, b = quad[i], quad[(i + 1) % 4]
+        ab = b - a
+        length = float(np.linalg.norm(ab))
+        if length == 0:
+            return None
+        t = ((points - a) @ ab) / length ** 2
+        dist = np.abs((points - a) @ np.array([-ab[1], ab[0]]) / length)
+        sel = points[(dist < band) & (t > 0.08) & (t < 0.92)]
+        if len(sel) < 10:
+            return None
+        if len(sel) > 1500:
+            sel = sel[:: len(sel) // 1500 + 1]
+        vx, vy, x0, y0 = cv2.fitLine(sel.astype(np.float32), cv2.DIST_HUBER, 0, 0.01, 0.01).ravel()
+        lines.append((np.array([x0, y0], float), np.array([vx, vy], float)))
+    out = []
+    for i in range(4):
+        (p, u), (q, v) = lines[i - 1], lines[i]
+        m = np.array([u, -v]).T
+        if abs(np.linalg.det(m)) < 1e-9:
+            return None
+        s, _ = np.linalg.solve(m, q - p)
+        out.append(p + s * u)
+    return np.array(out)
+
+
+def find_box(grey8: np.ndarray, darkness: np.ndarray | None = None) -> np.ndarray | None:
+    """The printed writing box in an (upright, roughly rectified) picture: the largest
+    roughly square four-sided outline of thin lines, its corners refined by line fits
+    (TL, TR, BR, BL; continuous px), or None."""
+    import cv2
+
+    h, w = grey8.shape
+    # lines of any colour: the darkest channel's darkness, locally thresholded
+    dark = darkness if darkness is not None else (255 - grey8)
+    dark8 = np.clip(dark, 0, 255).astype(np.uint8)
+    bw = cv2.adaptiveThreshold(dark8, 255, cv2.ADAPTIVE_THRESH_MEAN_C, cv2.THRESH_BINARY,
+                               31, -12)
+    bw = cv2.morphologyEx(bw, cv2.MORPH_CLOSE, np.ones((3, 3), np.uint8))
+    contours, _ = cv2.findContours(bw, cv2.RETR_LIST, cv2.CHAIN_APPROX_SIMPLE)
+    best, best_area = None, 0.0
+    for c in contours:
+        area = cv2.contourArea(c)
+        if area < 0.06 * h * w or area <= best_area:
+            continue
+        hull = cv2.convexHull(c)
+        if cv2.contourArea(hull) > 1.15 * area:
+            continue
+        quad = _quad_of(hull.reshape(-1, 2).astype(np.float64))
+        if quad is None:
+            continue
+        sides = [np.linalg.norm(quad[(i + 1) % 4] - quad[i]) for i in range(4)]
+        if min(sides) / max(sides) < 0.8:
+            continue
+        if cv2.contourArea(quad.astype(np.float32)) < 0.9 * area:
+            continue
+        best, best_area = quad, area
+    if best is None:
+        return None
+    pts = np.argwhere(bw > 0)[:, ::-1].astype(np.float64) + 0.5
+    refined = _lines_of_sides(pts, best + 0.5, band=max(4.0, 0.012 * max(h, w)))
+    return refined if refined is not None else best + 0.5
+
+
+def _without_markers(bgr, grey8, box_mm, size, frame, key, detection) -> Located:
+    h, w = grey8.shape
+    quad = find_sheet(grey8) if frame in ("auto", "box") else None
+    detection["method"] = "sheet" if quad is not None else "whole image"
+    if quad is not None:
+        detection["sheet_corners_px"] = np.round(quad, 2).tolist()
+        side = [np.linalg.norm(quad[(i + 1) % 4] - quad[i]) for i in range(4)]
+        width, height = (side[0] + side[2]) / 2, (side[1] + side[3]) / 2
+        ratio = max(width, height) / min(width, height)
+        paper = min(PAPER_RATIOS, key=lambda p: abs(PAPER_RATIOS[p] - ratio))
+        if abs(PAPER_RATIOS[paper] - ratio) < 0.12:
+            ratio = PAPER_RATIOS[paper]
+            detection["paper"] = paper
+        long_px = SHEET_PX
+        wp, hp = long_px / ratio, long_px
+        if width >= height:  # lying sideways in the picture: turned clockwise to portrait
+            dst = np.array([[wp, 0], [wp, hp], [0, hp], [0, 0]])
+            sideways = True
+        else:
+            dst = np.array([[0, 0], [wp, 0], [wp, hp], [0, hp]])
+            sideways = False
+        import cv2
+
+        to_sheet = cv2.getPerspectiveTransform(quad.astype(np.float32), dst.astype(np.float32))
+        size_sheet = (int(round(long_px / ratio)), int(long_px))
+        # dst for the sideways case is a clockwise-turned portrait: the map ends in portrait
+        to_sheet = to_sheet.astype(np.float64)
+    else:
+        sideways = False
+        f = SHEET_PX / max(h, w)
+        to_sheet = _scale(f)
+        size_sheet = (int(round(w * f)), int(round(h * f)))
+    detection["sideways"] = sideways
+    sheet_img = _warp(bgr, to_sheet, size_sheet)
+    flat = flatten(sheet_img)
+    label = None
+    box = None
+    if frame in ("auto", "box"):
+        box = find_box(_grey8(flat), darkness=_line_darkness(flat))
+    if box is not None:
+        import cv2
+
+        detection["box_found"] = True
+        target = np.array([[0, 0], [WORK_PX, 0], [WORK_PX, WORK_PX], [0, WORK_PX]], float)
+        sheet_to_work = cv2.getPerspectiveTransform(box.astype(np.float32), target.astype(np.float32))
+        to_work = sheet_to_work @ to_sheet
+        work = _warp(bgr, to_work, (WORK_PX, WORK_PX))
+        loc = Located("box", work, to_work, _scale(size / WORK_PX), detection, label,
+                      False, True)
+        box_img = _apply(np.linalg.inv(to_work), target)
+        detection["box_corners_px"] = np.round(box_img, 2).tolist()
+    else:
+        detection["box_found"] = False
+        loc = Located("ink", sheet_img, to_sheet, None, detection, label, False)
+    return loc
+
+
+def _turn_located(loc: Located, k: int) -> None:
+    """Turn the work image clockwise by k·90° (and its map with it)."""
+    k %= 4
+    if k == 0:
+        return
+    hh, ww = loc.work.shape[:2]
+    loc.work = np.ascontiguousarray(np.rot90(loc.work, -k))
+    loc.to_work = _turn(k, ww, hh) @ loc.to_work
+
+
+# ---------------------------------------------------------------------------- cleaning
+
+def flatten(bgr: np.ndarray, stroke_px: float | None = None) -> np.ndarray:
+    """Each channel divided by the paper's brightness (a closing wider than the strokes, on a
+    quarter-size copy, blurred): uneven light and soft shadows flattened to ~1."""
+    import cv2
+
+    h, w = bgr.shape[:2]
+    f = 0.25
+    small = cv2.resize(bgr, (max(int(w * f), 1), max(int(h * f), 1)), interpolation=cv2.INTER_AREA)
+    k = int(max(5, (stroke_px or 0.03 * max(h, w)) * f * 2.5)) | 1
+    kernel = np.ones((k, k), np.uint8)  # a square: separable, fast
+    paper = cv2.morphologyEx(small, cv2.MORPH_CLOSE, kernel, borderType=cv2.BORDER_REPLICATE)
+    paper = cv2.GaussianBlur(paper, (0, 0), k / 3)
+    paper = cv2.resize(paper, (w, h), interpolation=cv2.INTER_LINEAR)
+    return np.clip(bgr / np.maximum(paper, 0.03), 0.0, 1.0)
+
+
+def _line_darkness(flat: np.ndarray) -> np.ndarray:
+    """Darkness of the darkest channel (printed lines of any colour show), 0–255."""
+    lo = np.minimum(np.minimum(flat[..., 0], flat[..., 1]), flat[..., 2])
+    return (1.0 - lo) * 255.0
+
+
+def ink_darkness(flat: np.ndarray) -> np.ndarray:
+    """Darkness of the *brightest* channel: pens absorb all colours, printed grids one."""
+    return 1.0 - np.maximum(np.maximum(flat[..., 0], flat[..., 1]), flat[..., 2])
+
+
+@dataclass(frozen=True)
+class InkMask:
+    ink: np.ndarray
+    threshold: float
+    noise: float
+    contrast: float
+
+
+def ink_mask(dark: np.ndarray, px_per_mm: float, min_contrast: float) -> InkMask | None:
+    """Hysteresis threshold of a darkness map; None when nothing stands out of the paper."""
+    import cv2
+
+    d = cv2.GaussianBlur(dark.astype(np.float32), (0, 0), 0.8)
+    sample = d[::3, ::3]
+    med = float(np.median(sample))
+    noise = float(np.median(np.abs(sample - med))) * 1.4826 + 1e-4
+    top = float(np.percentile(sample, 99.7))
+    if top - med < max(min_contrast * 0.5, 6 * noise):
+        return None
+    cand = d[d > med + 3 * noise]
+    if cand.size < 20:
+        return None
+    v8 = np.clip(cand * 255, 0, 255).astype(np.uint8).reshape(-1, 1)
+    t_otsu, _ = cv2.threshold(v8, 0, 255, cv2.THRESH_BINARY + cv2.THRESH_OTSU)
+    strong_t = max(float(t_otsu) / 255, med + 6 * noise)
+    weak_t = max(med + 4 * noise, med + 0.45 * (strong_t - med))
+    strong = d >= strong_t
+    weak = d >= weak_t
+    # weak ink is kept only next to strong ink (at most a pen's width away)
+    grow = max(1, int(round(0.8 * px_per_mm)))
+    near = cv2.dilate(strong.astype(np.uint8), cv2.getStructuringElement(
+        cv2.MORPH_ELLIPSE, (2 * grow + 1, 2 * grow + 1))) > 0
+    ink = strong | (weak & near)
+    contrast = float(np.percentile(d[ink], 90)) - med if ink.any() else 0.0
+    if contrast < min_contrast * 0.5:
+        return None
+    return InkMask(ink, strong_t, noise, contrast)
+
+
+def pen_width(ink: np.ndarray) -> float:
+    """The writing's line width (px): mean width of the largest blobs (4 × the mean distance
+    to the edge, as for a band), so that dust does not count."""
+    import cv2
+
+    n, labels, stats, _ = cv2.connectedComponentsWithStats(ink.astype(np.uint8), connectivity=8)
+    if n <= 1:
+        return 0.0
+    areas = stats[1:, cv2.CC_STAT_AREA]
+    big = 1 + np.flatnonzero(areas >= 0.5 * areas.max())
+    mask = np.isin(labels, big)
+    dist = cv2.distanceTransform(mask.astype(np.uint8), cv2.DIST_L2, 3)
+    return 4.0 * float(dist[mask].mean())
+
+
+def remove_specks(ink: np.ndarray, min_extent_px: float) -> tuple[np.ndarray, int]:
+    import cv2
+
+    n, labels, stats, _ = cv2.connectedComponentsWithStats(ink.astype(np.uint8), connectivity=8)
+    if n <= 1:
+        return ink, 0
+    extent = np.maximum(stats[1:, cv2.CC_STAT_WIDTH], stats[1:, cv2.CC_STAT_HEIGHT])
+    keep = np.zeros(n, bool)
+    keep[1:] = extent >= min_extent_px
+    return keep[labels], int((~keep[1:]).sum())
+
+
+def line_map(flat: np.ndarray) -> np.ndarray:
+    """Where anything printed or written is, in any colour: the darkest channel's darkness
+    above the paper's noise (for finding printed lines, which the ink map may keep only in
+    pieces)."""
+    import cv2
+
+    d = cv2.GaussianBlur(1.0 - np.minimum(np.minimum(flat[..., 0], flat[..., 1]), flat[..., 2]),
+                         (0, 0), 0.8)
+    sample = d[::3, ::3]
+    med = float(np.median(sample))
+    noise = float(np.median(np.abs(sample - med))) * 1.4826 + 1e-4
+    return d > med + max(5 * noise, 0.03)
+
+
+def remove_straight_lines(ink: np.ndarray, lines_bw: np.ndarray, min_len_px: float
+                          ) -> tuple[np.ndarray, int]:
+    """Thin printed straight lines across the picture (ruled or squared paper, a grey or
+    photocopied grid) — not handwriting.
+
+    A line is a Hough line of ``lines_bw`` (anything printed or written, :func:`line_map`)
+    that runs, solid or dashed, from one side of the picture to the other: it covers at least
+    40 % of a span of at least 85 % of the picture along it, and at least 30 % of each sixth
+    of that span (a stroke with other lines crossing its prolongation does not). Its pixels are removed from the
+    ink where the ink is no wider than the line there, and only if the line is clearly
+    thinner than the writing (at most 0.7 of its mean width): a stroke that crosses a line or
+    runs along it keeps its own width.
+    """
+    import cv2
+
+    if not ink.any() or not lines_bw.any():
+        return ink, 0
+    h, w = ink.shape
+    u8 = lines_bw.astype(np.uint8)
+    half = cv2.resize(u8, (w // 2, h // 2), interpolation=cv2.INTER_AREA) > 0
+    lines = cv2.HoughLines(half.astype(np.uint8), 1, np.pi / 360,
+                           threshold=int(0.2 * min_len_px))
+    if lines is None:
+        return ink, 0
+    lines = lines.reshape(-1, 2) * [2.0, 1.0]  # ρ back to full-size pixels
+    ink_dist = cv2.distanceTransform(ink.astype(np.uint8), cv2.DIST_L2, 3)
+    line_dist = cv2.distanceTransform(u8, cv2.DIST_L2, 3)
+    grown = cv2.dilate(u8, np.ones((3, 3), np.uint8)) > 0
+    writing_width = None
+    out = ink.copy()
+    bands = np.zeros((h, w), bool)
+    removed = 0
+    done: list[tuple[float, float]] = []
+    for rho, theta in lines[:60]:
+        if any(abs(rho - r) < 4 and abs(theta - t) < 0.02 for r, t in done):
+            continue
+        done.append((float(rho), float(theta)))
+        c, sn = float(np.cos(theta)), float(np.sin(theta))
+        t = np.arange(-(h + w), h + w, 1.0)  # the line x·cos θ + y·sin θ = ρ at 1 px steps
+        xs, ys = c * rho - t * sn, sn * rho + t * c
+        inside = (xs >= 0) & (xs < w) & (ys >= 0) & (ys < h)
+        xs, ys = xs[inside].astype(int), ys[inside].astype(int)
+        if len(xs) < min_len_px:
+            continue
+        near = grown[ys, xs]
+        idx = np.flatnonzero(near)
+        if len(idx) == 0 or (idx[-1] - idx[0] + 1) < 0.85 * len(xs):
+            continue
+        run = near[idx[0]:idx[-1] + 1]
+        parts = np.array_split(run, 6)  # solid or dashed all along, not a stroke + crossings
+        if run.mean() < 0.4 or min(float(p.mean()) for p in parts) < 0.3:
+            continue
+        on = lines_bw[ys, xs]
+        lw = max(1.0, 2.0 * float(np.median(line_dist[ys[on], xs[on]])))
+        k = int(2 * np.ceil(lw)) + 3
+        band = np.zeros((h, w), np.uint8)
+        cv2.line(band, (int(xs[0]), int(ys[0])), (int(xs[-1]), int(ys[-1])), 1, k)
+        band = band > 0
+        if writing_width is None:
+            writing_width = 4.0 * float(ink_dist[ink].mean())
+        if lw > 0.7 * writing_width:
+            continue  # as wide as the writing: not a printed line
+        thick = cv2.dilate((ink_dist >= lw / 2 + 1.0).astype(np.uint8),
+                           np.ones((k, k), np.uint8)) > 0
+        bands |= band
+        cut = band & ~thick & out
+        if cut.any():
+            out &= ~cut
+            removed += 1
+    if removed:  # what is left wholly on the lines (where two printed lines cross) is print too
+        n, labels, stats, _ = cv2.connectedComponentsWithStats(out.astype(np.uint8),
+                                                               connectivity=8)
+        inside = np.bincount(labels[bands & out], minlength=n)
+        total = np.maximum(stats[:, cv2.CC_STAT_AREA], 1)
+        printed = inside >= 0.9 * total
+        printed[0] = False
+        out &= ~printed[labels]
+    return out, removed
+
+
+# -------------------------------------------------------------------------- extracting
+
+def extract_photo(image: np.ndarray, reference: ReferenceCharacter, box_mm: float,
+                  frame: str = "auto", key: str | None = None,
+                  config: SegmentationConfig | None = None) -> segment.ExtractedWriting:
+    """A photo or scan of a writing → per-stroke waypoints in the box frame (S×S px) and
+    statuses; see the module docstring. ``key`` (a writing key) makes a labelled sheet of
+    another writing a refusal. Raises :class:`Refused` (a one-line DataError) when the photo
+    cannot be read honestly."""
+    cfg = config or SegmentationConfig()
+    size = reference.image_size
+    loc = locate(image, box_mm, size, frame, key)
+    det = loc.detection
+    det["frame"] = loc.frame
+    work = loc.work
+    hh, ww = work.shape[:2]
+    if loc.frame in ("markers", "box"):
+        px_mm = WORK_PX / box_mm
+    elif "paper" in det:
+        px_mm = max(hh, ww) / (297.0 if det["paper"] == "a4" else 279.4)
+    else:
+        px_mm = max(hh, ww) / 300.0  # unknown scale: as if the picture spanned a page
+    flat = flatten(work, stroke_px=8.0 * px_mm)
+    dark = ink_darkness(flat)
+    band = int(round((BORDER_MASK if loc.border_mask else 0.02) * max(hh, ww)))
+    if band > 0:
+        dark[:band], dark[-band:], dark[:, :band], dark[:, -band:] = 0, 0, 0, 0
+    m = ink_mask(dark, px_mm, cfg.min_contrast)
+    if m is None:
+        return _no_ink(reference, loc, "nothing darker than the paper in the box")
+    ink = m.ink
+    if loc.frame == "ink":
+        ink = _drop_border_blobs(ink, band + 2)
+    ink, n_lines = remove_straight_lines(ink, line_map(flat), 0.45 * min(hh, ww))
+    ink, n_specks = remove_specks(ink, max(SPECK_MM * px_mm, DOT_WIDTHS * pen_width(ink)))
+    det.update({"ink_threshold": round(m.threshold, 4), "paper_noise": round(m.noise, 4),
+                "printed_lines_removed": n_lines, "specks_removed": n_specks})
+    if not ink.any() or segment.specks_only(ink, NO_INK_MM * px_mm):
+        return _no_ink(reference, loc, "only specks in the box, no writing")
+    if not loc.rotation_known:
+        k = _orientation(ink, reference, loc)
+        if k:
+            _turn_located(loc, k)
+            ink = np.ascontiguousarray(np.rot90(ink, -k))
+            det["turned_deg"] = 90 * k
+    to_work = loc.to_work
+    ref_box = reference.ink_bbox()
+    if loc.frame == "ink":
+        coverage, tr = segment.normalise(ink, size, "ink", ref_box)
+        h3 = np.vstack([tr, [0, 0, 1.0]]) @ to_work
+        w = segment.segment_coverage(coverage, reference, cfg, "ink", "hysteresis", tr, GAP_PX)
+        return _finish(w, h3, det)
+    to_box = loc.work_to_box @ to_work  # image → box S px
+    u0, v0, u1, v1 = ink_bbox(ink)
+    r0, q0, r1, q1 = (np.array(ref_box) * WORK_PX / size)
+    scale = min((r1 - r0) / max(u1 - u0, 1.0), (q1 - q0) / max(v1 - v0, 1.0))
+    if scale <= 1 / ZOOM_BELOW:
+        coverage, tr = segment.normalise(ink, size, "box")
+        w = segment.segment_coverage(coverage, reference, cfg, loc.frame, "hysteresis", tr, GAP_PX)
+        return _finish(w, to_box, det)
+    # a small writing: segment it zoomed to the reference's size, then map back into the box
+    coverage, tr = segment.normalise(ink, size, "ink", ref_box)
+    det["zoomed"] = round(float(tr[0, 0] * WORK_PX / size), 3)
+    zw = segment.segment_coverage(coverage, reference, cfg, loc.frame, "hysteresis", tr, GAP_PX)
+    zoom_to_box = loc.work_to_box @ np.linalg.inv(np.vstack([tr, [0, 0, 1.0]]))
+    wps = zw.waypoints.map(lambda s: _apply(zoom_to_box, s) if np.isfinite(s).all() else s)
+    box_cov, box_tr = segment.normalise(ink, size, "box")
+    reg = (zoom_to_box @ np.vstack([zw.registration, [0, 0, 1.0]]))[:2]
+    w = segment.ExtractedWriting(
+        zw.char, wps, zw.statuses, np.round(255 * (1.0 - box_cov)).astype(np.uint8), zw.frame,
+        zw.binarisation, box_tr, reg, zw.unexplained_px, zw.issues)
+    return _finish(w, to_box, det)
+
+
+def _finish(w: segment.ExtractedWriting, h3: np.ndarray, det: dict) -> segment.ExtractedWriting:
+    from dataclasses import replace
+
+    return replace(w, homography=h3, detection=det)
+
+
+def _no_ink(reference: ReferenceCharacter, loc: Located, why: str) -> segment.ExtractedWriting:
+    h3 = loc.work_to_box @ loc.to_work if loc.work_to_box is not None else None
+    return segment.no_ink_writing(reference, loc.frame, why, loc.detection, h3)
+
+
+def _drop_border_blobs(ink: np.ndarray, margin: int) -> np.ndarray:
+    """Without a box, ink touching the picture's edge is background (desk, another sheet)."""
+    import cv2
+
+    n, labels, stats, _ = cv2.connectedComponentsWithStats(ink.astype(np.uint8), connectivity=8)
+    h, w = ink.shape
+    x0, y0 = stats[:, cv2.CC_STAT_LEFT], stats[:, cv2.CC_STAT_TOP]
+    x1, y1 = x0 + stats[:, cv2.CC_STAT_WIDTH], y0 + stats[:, cv2.CC_STAT_HEIGHT]
+    touch = (x0 <= margin) | (y0 <= margin) | (x1 >= w - margin) | (y1 >= h - margin)
+    touch[0] = True
+    return ~touch[labels] & ink
+
+
+def _orientation(ink: np.ndarray, reference: ReferenceCharacter, loc: Located) -> int:
+    """Clockwise quarter turns that put the writing upright (no markers).
+
+    The sheet's shape settles quarter turns (a page is portrait); what it cannot settle — 0°
+    or 180°, or every turn when no sheet is seen — is judged by how well the reference fits
+    the writing turned each way (capped symmetric chamfer in the ink frame). A turn the
+    picture's own orientation does not suggest is taken only when it fits clearly better
+    (``TURN_GAIN``). A landscape picture without a visible sheet whose writing fits about as
+    well upright as sideways is refused: it may be a page photographed sideways.
+    """
+    det = loc.detection
+    on_sheet = det.get("method") == "sheet"
+    candidates = (0, 2) if on_sheet else (0, 1, 2, 3)
+    size = reference.image_size
+    ref_box = reference.ink_bbox()
+    ref_dt = _distance_map(skeleton.thin(reference.image < 128, "guo_hall"))
+    ref_pts = reference.waypoints.concatenated()
+    residual = {}
+    for k in candidates:
+        turned = np.rot90(ink, -k) if k else ink
+        cov, _ = segment.normalise(turned, size, "ink", ref_box)
+        mask = cov >= 0.5
+        if not mask.any():
+            continue
+        skel = skeleton.thin(mask, "guo_hall")
+        uv = np.argwhere(skel)[:, ::-1] + 0.5
+        if len(uv) < 3:
+            continue
+        # capped symmetric chamfer of the reference and the writing, both in the ink frame
+        a = _sample(_distance_map(skel), ref_pts)
+        b = _sample(ref_dt, uv)
+        residual[k] = 0.5 * (float(np.minimum(a, register.CHAMFER_CAP_PX).mean())
+                             + float(np.minimum(b, register.CHAMFER_CAP_PX).mean()))
+    if 0 not in residual:
+        return 0
+    det["orientation_residual_px"] = {str(90 * k): round(v, 3) for k, v in residual.items()}
+    best = min(residual, key=residual.get)
+    r0 = residual[0]
+    if on_sheet and det.get("sideways"):
+        choice = best  # both readings are a quarter turn from the picture: no prior
+    else:
+        choice = best if residual[best] <= TURN_GAIN * r0 else 0
+    rival = min((v for k, v in residual.items() if k != choice), default=np.inf)
+    if rival * TURN_GAIN < residual[choice]:
+        if not on_sheet and choice % 2 == 0 and loc.work.shape[1] > 1.15 * loc.work.shape[0] \
+                and min(residual.get(1, np.inf), residual.get(3, np.inf)) * TURN_GAIN < r0:
+            raise Refused("the picture is landscape, shows no sheet edge or markers, and the "
+                          "writing does not show which way is up: turn the photo upright, or "
+                          "use the printed sheet (its markers fix the orientation)")
+        det["orientation"] = ("ambiguous: the writing fits about as well turned; the sheet's "
+                              "markers would make it certain")
+    return choice
+
+
+def _distance_map(mask: np.ndarray) -> np.ndarray:
+    """Distance (px) from every pixel to the nearest True pixel of ``mask``."""
+    import cv2
+
+    return cv2.distanceTransform((~mask).astype(np.uint8), cv2.DIST_L2, 5)
+
+
+def _sample(dmap: np.ndarray, uv: np.ndarray) -> np.ndarray:
+    """``dmap`` at continuous points (nearest pixel; outside the map: the cap)."""
+    h, w = dmap.shape
+    c = np.floor(uv).astype(int)
+    inside = (c[:, 0] >= 0) & (c[:, 0] < w) & (c[:, 1] >= 0) & (c[:, 1] < h)
+    out = np.full(len(uv), register.CHAMFER_CAP_PX)
+    out[inside] = dmap[c[inside, 1], c[inside, 0]]
+    return out
