@@ -137,3 +137,68 @@ def writing_figure(ref: ReferenceCharacter, writing, path: str | os.PathLike[str
     fig.tight_layout()
     fig.savefig(path, dpi=110)
     plt.close(fig)
+
+
+def photo_figure(image: np.ndarray, ref: ReferenceCharacter, writing,
+                 path: str | os.PathLike[str], max_side: int = 1400) -> None:
+    """The photo with what was detected (markers, sheet, box) and the strokes drawn back onto
+    it, beside the normalised box with the strokes and the registered reference (dashed)."""
+    import matplotlib
+
+    matplotlib.use("Agg", force=False)
+    import cv2
+    import matplotlib.pyplot as plt
+
+    from teachingbot_cli.characters.photo import _apply, prepare
+    from teachingbot_cli.characters.register import apply
+
+    bgr, _ = prepare(image)
+    h, w = bgr.shape[:2]
+    k = min(1.0, max_side / max(h, w))
+    shown = cv2.resize(bgr, (max(int(w * k), 1), max(int(h * k), 1)),
+                       interpolation=cv2.INTER_AREA) if k < 1 else bgr
+    det = writing.detection or {}
+    s = ref.image_size
+    fig, (ax, bx) = plt.subplots(1, 2, figsize=(11, 5.8),
+                                 gridspec_kw={"width_ratios": [w / max(h, 1) * 1.05 + 0.2, 1]})
+    ax.imshow(shown[..., ::-1], extent=(0, w, h, 0))
+    for m in det.get("markers", []):
+        c = np.array(m["corners_px"] + [m["corners_px"][0]])
+        ax.plot(c[:, 0], c[:, 1], "-", color="cyan", lw=1.2)
+        ax.text(c[0, 0], c[0, 1], str(m["id"]), color="cyan", fontsize=7)
+    for name, colour, style in (("sheet_corners_px", "gold", "--"), ("box_corners_px", "lime", "-")):
+        if name in det:
+            c = np.array(det[name] + [det[name][0]])
+            ax.plot(c[:, 0], c[:, 1], style, color=colour, lw=1.4)
+    colours = _colours(ref.n_strokes)
+    if writing.homography is not None or writing.frame in ("box", "ink"):
+        inv = np.linalg.inv(writing.pixel_to_box)
+        back = [(_apply(inv, wp) if np.isfinite(wp).all() else None) for wp in writing.waypoints]
+        _draw_waypoints(ax, back, colours)
+    ax.set_xlim(0, w)
+    ax.set_ylim(h, 0)
+    ax.set_xticks([])
+    ax.set_yticks([])
+    how = det.get("method", writing.frame)
+    extra = f", turned back {det['turned_deg']}°" if det.get("turned_deg") else ""
+    label = f", label {det['label'].split('|')[2]}" if det.get("label") else ""
+    ax.set_title(f"photo: {how}{label}{extra}", fontsize=9)
+    bx.imshow(writing.normalised_image, cmap="gray", vmin=0, vmax=255, extent=(0, s, s, 0))
+    if not writing.no_ink:
+        for wp in ref.waypoints:
+            r = apply(writing.registration, wp)
+            bx.plot(r[:, 0], r[:, 1], "--", color="0.6", lw=0.8)
+    _draw_waypoints(bx, list(writing.waypoints), colours)
+    bx.set_xlim(0, s)
+    bx.set_ylim(s, 0)
+    bx.set_aspect("equal")
+    marks = " ".join(f"{i + 1}:{st.status}" for i, st in enumerate(writing.statuses))
+    bx.set_title(f"{label_text(ref.char)}: {writing.status} ({writing.frame} frame)\n{marks}",
+                 fontsize=8)
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+
+
+def label_text(char: str) -> str:
+    return label(char)

@@ -55,10 +55,13 @@ SHEET_PX = 1100  # long side of the rectified sheet searched for a box
 FIND_PX = 720  # long side of the copy the sheet is looked for in
 SPECK_MM = 2.0  # ink blobs spanning less than this are dust
 DOT_WIDTHS = 3.0  # ... and so are blobs shorter than 3 pen widths (a pen's dot is longer)
+MIN_INK_CONTRAST = 0.05  # ink is at least 5 % darker than the (flattened) paper …
+GAP_MM = 8.0  # that lie farther than this from the writing (dry-pen pieces lie closer)
 NO_INK_MM = 5.0  # a writing has at least one blob spanning this
 BORDER_MASK = 0.012  # share of the box side masked along its printed border
 ZOOM_BELOW = 0.6  # a writing whose ink box is below 0.6 of the reference's is zoomed
-GAP_PX = 6.0  # dry-pen gaps up to 6 px (S = 128) are bridged between facing stroke ends
+GAP_PX = 8.0  # dry-pen gaps up to 8 px (S = 128: 12 mm of a 200 mm box) are bridged between
+# facing stroke ends
 TURN_GAIN = 0.8  # a turn is taken when it fits with ≤ 0.8 of the residual as photographed
 PAPER_RATIOS = {"a4": 297 / 210, "letter": 279.4 / 215.9}
 
@@ -496,7 +499,10 @@ class InkMask:
 
 
 def ink_mask(dark: np.ndarray, px_per_mm: float, min_contrast: float) -> InkMask | None:
-    """Hysteresis threshold of a darkness map; None when nothing stands out of the paper."""
+    """Hysteresis threshold of a darkness map; None when nothing stands ``min_contrast`` and
+    six noise deviations out of the paper. (The legacy ``min_contrast`` of
+    ``characters.segmentation`` is an Otsu class difference of a whole image and does not
+    apply to a flattened darkness map, where faint pencil under a shadow is ~0.1.)"""
     import cv2
 
     d = cv2.GaussianBlur(dark.astype(np.float32), (0, 0), 0.8)
@@ -504,7 +510,7 @@ def ink_mask(dark: np.ndarray, px_per_mm: float, min_contrast: float) -> InkMask
     med = float(np.median(sample))
     noise = float(np.median(np.abs(sample - med))) * 1.4826 + 1e-4
     top = float(np.percentile(sample, 99.7))
-    if top - med < max(min_contrast * 0.5, 6 * noise):
+    if top - med < max(min_contrast, 6 * noise):
         return None
     cand = d[d > med + 3 * noise]
     if cand.size < 20:
@@ -521,7 +527,7 @@ def ink_mask(dark: np.ndarray, px_per_mm: float, min_contrast: float) -> InkMask
         cv2.MORPH_ELLIPSE, (2 * grow + 1, 2 * grow + 1))) > 0
     ink = strong | (weak & near)
     contrast = float(np.percentile(d[ink], 90)) - med if ink.any() else 0.0
-    if contrast < min_contrast * 0.5:
+    if contrast < min_contrast:
         return None
     return InkMask(ink, strong_t, noise, contrast)
 
@@ -541,16 +547,34 @@ def pen_width(ink: np.ndarray) -> float:
     return 4.0 * float(dist[mask].mean())
 
 
-def remove_specks(ink: np.ndarray, min_extent_px: float) -> tuple[np.ndarray, int]:
+def remove_specks(ink: np.ndarray, min_extent_px: float, dot_px: float = 0.0,
+                  near_px: float = 0.0) -> tuple[np.ndarray, int]:
+    """Drop dust: blobs spanning less than ``min_extent_px``, and blobs shorter than ``dot_px``
+    (a pen's dot is longer) that lie farther than ``near_px`` from every longer blob — the
+    pieces of a dry-pen stroke lie close to each other and stay (checked twice, so that a
+    chain of pieces is kept)."""
     import cv2
 
     n, labels, stats, _ = cv2.connectedComponentsWithStats(ink.astype(np.uint8), connectivity=8)
     if n <= 1:
         return ink, 0
-    extent = np.maximum(stats[1:, cv2.CC_STAT_WIDTH], stats[1:, cv2.CC_STAT_HEIGHT])
-    keep = np.zeros(n, bool)
-    keep[1:] = extent >= min_extent_px
-    return keep[labels], int((~keep[1:]).sum())
+    extent = np.r_[0, np.maximum(stats[1:, cv2.CC_STAT_WIDTH], stats[1:, cv2.CC_STAT_HEIGHT])]
+    keep = extent >= max(min_extent_px, 1.0)
+    keep[0] = False
+    if dot_px > min_extent_px:
+        small = keep & (extent < dot_px)
+        kept = keep & ~small
+        for _ in range(2):
+            if not small.any() or not kept.any():
+                break
+            dist = cv2.distanceTransform((~kept[labels]).astype(np.uint8), cv2.DIST_L2, 3)
+            nearest = np.full(n, np.inf)
+            np.minimum.at(nearest, labels.ravel(), dist.ravel())
+            close = small & (nearest <= near_px)
+            kept |= close
+            small &= ~close
+        keep = kept
+    return keep[labels], int(n - 1 - keep.sum())
 
 
 def line_map(flat: np.ndarray) -> np.ndarray:
@@ -573,9 +597,10 @@ def remove_straight_lines(ink: np.ndarray, lines_bw: np.ndarray, min_len_px: flo
     photocopied grid) — not handwriting.
 
     A line is a Hough line of ``lines_bw`` (anything printed or written, :func:`line_map`)
-    that runs, solid or dashed, from one side of the picture to the other: it covers at least
-    40 % of a span of at least 85 % of the picture along it, and at least 30 % of each sixth
-    of that span (a stroke with other lines crossing its prolongation does not). Its pixels are removed from the
+    that runs, solid or dashed, from one edge of the picture to the other (within 3 %): it
+    covers at least 40 % of that span, and at least 30 % of each sixth of it (a stroke with other lines crossing its prolongation does not); and the ink
+    map shows it in at least four of the sixths (a coloured grid line, absent from the ink
+    map, is left alone even where a stroke runs along it). Its pixels are removed from the
     ink where the ink is no wider than the line there, and only if the line is clearly
     thinner than the writing (at most 0.7 of its mean width): a stroke that crosses a line or
     runs along it keeps its own width.
@@ -595,6 +620,7 @@ def remove_straight_lines(ink: np.ndarray, lines_bw: np.ndarray, min_len_px: flo
     ink_dist = cv2.distanceTransform(ink.astype(np.uint8), cv2.DIST_L2, 3)
     line_dist = cv2.distanceTransform(u8, cv2.DIST_L2, 3)
     grown = cv2.dilate(u8, np.ones((3, 3), np.uint8)) > 0
+    ink_grown = cv2.dilate(ink.astype(np.uint8), np.ones((3, 3), np.uint8)) > 0
     writing_width = None
     out = ink.copy()
     bands = np.zeros((h, w), bool)
@@ -613,14 +639,23 @@ def remove_straight_lines(ink: np.ndarray, lines_bw: np.ndarray, min_len_px: flo
             continue
         near = grown[ys, xs]
         idx = np.flatnonzero(near)
-        if len(idx) == 0 or (idx[-1] - idx[0] + 1) < 0.85 * len(xs):
+        # printed lines run edge to edge (of the box, or of the page)
+        if len(idx) == 0 or idx[0] > 0.03 * len(xs) or idx[-1] < 0.97 * len(xs) - 1:
             continue
         run = near[idx[0]:idx[-1] + 1]
         parts = np.array_split(run, 6)  # solid or dashed all along, not a stroke + crossings
         if run.mean() < 0.4 or min(float(p.mean()) for p in parts) < 0.3:
             continue
-        on = lines_bw[ys, xs]
-        lw = max(1.0, 2.0 * float(np.median(line_dist[ys[on], xs[on]])))
+        # and in the ink along most of its length: a line the ink map does not show (a
+        # coloured grid) is no business of the ink, even where a stroke runs along it
+        in_ink = np.array_split(ink_grown[ys, xs][idx[0]:idx[-1] + 1], 6)
+        if sum(float(p.mean()) >= 0.05 for p in in_ink) < 4:
+            continue
+        # the line's width: twice the largest distance-to-edge across it, sample by sample
+        across = np.max([line_dist[np.clip(ys + int(round(o * c)), 0, h - 1),
+                                   np.clip(xs + int(round(o * sn)), 0, w - 1)]
+                         for o in range(-4, 5)], axis=0)
+        lw = max(1.0, 2.0 * float(np.median(across[idx[0]:idx[-1] + 1])))
         k = int(2 * np.ceil(lw)) + 3
         band = np.zeros((h, w), np.uint8)
         cv2.line(band, (int(xs[0]), int(ys[0])), (int(xs[-1]), int(ys[-1])), 1, k)
@@ -674,14 +709,19 @@ def extract_photo(image: np.ndarray, reference: ReferenceCharacter, box_mm: floa
     band = int(round((BORDER_MASK if loc.border_mask else 0.02) * max(hh, ww)))
     if band > 0:
         dark[:band], dark[-band:], dark[:, :band], dark[:, -band:] = 0, 0, 0, 0
-    m = ink_mask(dark, px_mm, cfg.min_contrast)
+    m = ink_mask(dark, px_mm, MIN_INK_CONTRAST)
     if m is None:
         return _no_ink(reference, loc, "nothing darker than the paper in the box")
     ink = m.ink
     if loc.frame == "ink":
         ink = _drop_border_blobs(ink, band + 2)
-    ink, n_lines = remove_straight_lines(ink, line_map(flat), 0.45 * min(hh, ww))
-    ink, n_specks = remove_specks(ink, max(SPECK_MM * px_mm, DOT_WIDTHS * pen_width(ink)))
+    lines_bw = line_map(flat)
+    if band > 0:  # the box's own border is no line across the box
+        lines_bw[:band], lines_bw[-band:], lines_bw[:, :band], lines_bw[:, -band:] = 0, 0, 0, 0
+    ink, n_lines = remove_straight_lines(ink, lines_bw, 0.45 * min(hh, ww))
+    pw = pen_width(ink)
+    ink, n_specks = remove_specks(ink, SPECK_MM * px_mm, DOT_WIDTHS * pw,
+                                  max(GAP_MM * px_mm, 2.5 * pw))
     det.update({"ink_threshold": round(m.threshold, 4), "paper_noise": round(m.noise, 4),
                 "printed_lines_removed": n_lines, "specks_removed": n_specks})
     if not ink.any() or segment.specks_only(ink, NO_INK_MM * px_mm):
@@ -814,3 +854,17 @@ def _sample(dmap: np.ndarray, uv: np.ndarray) -> np.ndarray:
     out = np.full(len(uv), register.CHAMFER_CAP_PX)
     out[inside] = dmap[c[inside, 1], c[inside, 0]]
     return out
+
+
+def extract(image: np.ndarray, reference: ReferenceCharacter, frame: str = "auto",
+            box_mm: float = 200.0, key: str | None = None,
+            config: SegmentationConfig | None = None) -> segment.ExtractedWriting:
+    """One entry for every frame: ``auto`` and ``markers`` run the photo pipeline
+    (:func:`extract_photo`); ``box`` (the image is the character box: resized only) and
+    ``ink`` (the ink's extent is the box) run :func:`~teachingbot_cli.characters.segment.
+    extract_writing`, as the simulated study does."""
+    if frame in ("auto", "markers"):
+        return extract_photo(image, reference, box_mm, frame, key, config)
+    if frame in ("box", "ink"):
+        return segment.extract_writing(image, reference, frame, config)  # type: ignore[arg-type]
+    raise DataError(f"unknown frame {frame!r}: use {', '.join(FRAMES)}")

@@ -10,8 +10,9 @@ scanner takes its picture:
   graphite) and darkness; ink texture (grain, streaks); a *dry* pen drops out over stretches of
   1–6 mm; strokes that cross absorb twice.
 - **paper**: this project's sheet (markers, QR label, box border, optional 田/米 grid) or, without
-  markers, a plain printed box, red or green 田字格/米字格 practice paper, lined or squared
-  paper, or blank paper; off-white tints, fibre texture, dust specks.
+  markers, a plain printed box, red, green or (photocopied) grey 田字格/米字格 practice paper,
+  lined or squared paper in light blue or grey, or blank paper; off-white tints, fibre
+  texture, dust specks.
 - **scene**: the page on a desk (wood grain, cloth, laminate, dark or light surfaces, clutter),
   seen by a pinhole camera with tilt, roll and distance drawn per case, a slightly bent page
   and lens distortion (so no homography is exact); light falling off across the picture,
@@ -180,7 +181,7 @@ def _stroke_profile(n: int, rng: np.random.Generator, pen: Pen, length_mm: float
     if pen.dry > 0:
         pos = 0.0
         while pos < length_mm:
-            pos += rng.exponential(max(length_mm / 3, 4.0))
+            pos += 3.0 + rng.exponential(max(length_mm / 3, 4.0))  # ≥ 3 mm inked between
             gap = rng.uniform(1.0, 6.0)
             a, b = pos / length_mm, (pos + gap) / length_mm
             if b < 1 and rng.random() < pen.dry * 4:
@@ -286,7 +287,8 @@ def paper_page(spec: CaseSpec, rng: np.random.Generator, box_mm: float, px_per_m
                          ((ox + box_mm, oy + box_mm), (ox, oy + box_mm)), ((ox, oy + box_mm), (ox, oy))):
                 line(a, b, (g, g, g), rng.uniform(0.25, 0.6))
         elif kind == "grid":
-            colour = _pick(rng, ((0.45, 0.45, 0.95), (0.5, 0.8, 0.45), (0.55, 0.55, 0.9)))
+            colour = _pick(rng, ((0.45, 0.45, 0.95), (0.5, 0.8, 0.45), (0.55, 0.55, 0.9),
+                                 (0.45, 0.45, 0.45)), (0.35, 0.3, 0.15, 0.2))  # grey: photocopied
             style = _pick(rng, ("tian", "mi"))
             for a, b in (((ox, oy), (ox + box_mm, oy)), ((ox + box_mm, oy), (ox + box_mm, oy + box_mm)),
                          ((ox + box_mm, oy + box_mm), (ox, oy + box_mm)), ((ox, oy + box_mm), (ox, oy))):
@@ -300,7 +302,7 @@ def paper_page(spec: CaseSpec, rng: np.random.Generator, box_mm: float, px_per_m
                 line((ox + box_mm, oy), (ox, oy + box_mm), colour, inner, dashed)
             info["sheet"] = f"grid {style}"
         elif kind == "lined":
-            colour = (0.85, 0.7, 0.55)
+            colour = _pick(rng, ((0.85, 0.7, 0.55), (0.62, 0.62, 0.62)), (0.7, 0.3))
             step = float(rng.uniform(6, 10))
             squared = rng.random() < 0.5
             y = 20.0
@@ -320,7 +322,7 @@ def paper_page(spec: CaseSpec, rng: np.random.Generator, box_mm: float, px_per_m
                     np.float32)
     fibre = cv2.GaussianBlur(rng.normal(0, 1, img.shape[:2]).astype(np.float32), (0, 0), 1.2)
     img = img * tint * (1 + 0.012 * fibre[..., None] / (fibre.std() + 1e-6))
-    return np.clip(img, 0, 1), origin, info
+    return np.clip(img, 0, 1).astype(np.float32), origin, info
 
 
 def _specks(img: np.ndarray, rng: np.random.Generator, px_per_mm: float, n: int) -> None:
@@ -373,13 +375,13 @@ def desk(shape: tuple[int, int], rng: np.random.Generator, family: Family) -> np
                         np.float32)
         n = cv2.GaussianBlur(rng.normal(0, 1, (sh, sw)).astype(np.float32), (0, 0), 2)
         tex = base * (1 + 0.06 * n[..., None])
-    tex = cv2.resize(np.clip(tex, 0, 1), (w, h), interpolation=cv2.INTER_LINEAR)
+    tex = cv2.resize(np.clip(tex, 0, 1).astype(np.float32), (w, h), interpolation=cv2.INTER_LINEAR)
     for _ in range(int(rng.integers(0, 4))):  # clutter: a pen, a phone, a mug's edge
         colour = tuple(float(c) for c in rng.uniform(0.05, 0.8, 3))
         c = (int(rng.uniform(0, w)), int(rng.uniform(0, h)))
         axes = (int(rng.uniform(0.02, 0.15) * w), int(rng.uniform(0.005, 0.05) * w))
         cv2.ellipse(tex, c, axes, float(rng.uniform(0, 180)), 0, 360, colour, -1, cv2.LINE_AA)
-    return tex
+    return np.ascontiguousarray(tex, dtype=np.float32)
 
 
 # --------------------------------------------------------------------------- camera
@@ -627,8 +629,9 @@ def _photograph(page: np.ndarray, px_mm: float, page_mm: tuple[float, float],
         f = max(scale / 0.9, 0.1)
         src = cv2.resize(bent, None, fx=f, fy=f, interpolation=cv2.INTER_AREA)
         cvh = sheet._continuous_to_opencv(hmat @ np.diag([1 / f, 1 / f, 1.0]))
-    img = cv2.warpPerspective(src, cvh, (W, H), dst=background, flags=cv2.INTER_LINEAR,
-                              borderMode=cv2.BORDER_TRANSPARENT)
+    img = cv2.warpPerspective(src.astype(np.float32), cvh, (W, H), dst=background,
+                              flags=cv2.INTER_LINEAR, borderMode=cv2.BORDER_TRANSPARENT)
+    assert img is background or img.dtype == background.dtype
     # a soft shadow along the page's edge where it lifts off the desk
     mask = cv2.warpPerspective(np.ones(src.shape[:2], np.float32), cvh, (W, H),
                                flags=cv2.INTER_LINEAR, borderMode=cv2.BORDER_CONSTANT)

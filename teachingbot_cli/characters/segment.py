@@ -611,16 +611,11 @@ def segment_coverage(coverage: np.ndarray, reference: ReferenceCharacter,
     if not ink.any():
         raise DataError("no ink is left after normalising the image to "
                         f"{size}×{size}: the writing is too faint or too small")
-    thinned = skeleton.thin(ink, "guo_hall")
     normalised_image = np.round(255 * (1.0 - coverage)).astype(np.uint8)
-    if bridge_px > 0:
-        bridged = bridge_gaps(ink, bridge_px, thinned)
-        if bridged is not ink:
-            ink = bridged
-            thinned = skeleton.thin(ink, "guo_hall")
-            normalised_image = np.minimum(normalised_image, np.where(ink, 0, 255).astype(np.uint8))
     radius = cv2.distanceTransform(ink.astype(np.uint8), cv2.DIST_L2, 5)
-    graph = skeleton.skeleton_graph(thinned)
+    graph = skeleton.skeleton_graph(skeleton.thin(ink, "guo_hall"))
+    if bridge_px > 0:
+        graph = bridge_gaps(graph, bridge_px)
 
     ref_box = reference.ink_bbox()
     ref_wp = reference.waypoints
@@ -677,32 +672,34 @@ def segment_coverage(coverage: np.ndarray, reference: ReferenceCharacter,
         normalised_image, frame, binarisation, transform, reg.matrix, unexplained, tuple(issues))
 
 
-def bridge_gaps(ink: np.ndarray, max_px: float, thinned: np.ndarray | None = None,
-                max_turn_deg: float = 35.0) -> np.ndarray:
-    """Join stroke ends that face each other across a gap of at most ``max_px`` (a dry pen).
+BRIDGE_COST = 2.0  # a bridged gap costs twice its length in the path search
 
-    Only an *end* facing another *end* is joined: each end's tangent (over its last 4 px of
-    skeleton) must point within ``max_turn_deg`` of the other end, and the two must belong to
-    different pieces of ink. A stroke that stops short of another stroke's side (a learner's
-    unjoined 口 corner) has no facing end there and is left alone. The gap is filled with a
-    line as wide as the thinner end. Returns ``ink`` itself when nothing was joined.
+
+def bridge_gaps(graph: skeleton.SkeletonGraph, max_px: float, max_turn_deg: float = 35.0
+                ) -> skeleton.SkeletonGraph:
+    """The skeleton graph with *gap edges* across dry-pen breaks.
+
+    From every free end (a node of degree 1) an edge goes to the nearest node of another piece
+    of skeleton that lies within ``max_px`` and within ``max_turn_deg`` of the end's outward
+    tangent (over its last 4 px): the pen went on in that direction and the ink did not. The
+    edge's length counts ``BRIDGE_COST`` times, so a path crosses a gap only when the stroke
+    it follows goes that way; the ink itself is left as it is.
     """
-    import cv2
+    from scipy import sparse
+    from scipy.sparse.csgraph import connected_components
 
-    graph = skeleton.skeleton_graph(thinned if thinned is not None
-                                    else skeleton.thin(ink, "guo_hall"))
     if graph.n < 2:
-        return ink
+        return graph
+    adj = graph.adjacency
     deg = graph.degrees()
     ends = np.flatnonzero(deg == 1)
-    if len(ends) < 2:
-        return ink
-    n_lab, labels = cv2.connectedComponents(ink.astype(np.uint8), connectivity=8)
-    radius = cv2.distanceTransform(ink.astype(np.uint8), cv2.DIST_L2, 5)
+    if len(ends) == 0:
+        return graph
+    _, piece = connected_components(adj, directed=False)
     uv = graph.uv
-    adj = graph.adjacency
-    tangents = []
-    for e in ends:  # walk 4 px into the skeleton from the end
+    cos_max = np.cos(np.radians(max_turn_deg))
+    edges: dict[tuple[int, int], float] = {}
+    for e in ends:
         cur, prev, walked = int(e), -1, 0.0
         while walked < 4.0:
             nbrs = [int(x) for x in adj.indices[adj.indptr[cur]:adj.indptr[cur + 1]] if x != prev]
@@ -710,37 +707,28 @@ def bridge_gaps(ink: np.ndarray, max_px: float, thinned: np.ndarray | None = Non
                 break
             walked += float(np.linalg.norm(uv[nbrs[0]] - uv[cur]))
             prev, cur = cur, nbrs[0]
-        v = uv[e] - uv[cur]
-        nv = float(np.linalg.norm(v))
-        tangents.append(v / nv if nv > 0 else v)
-    cos_max = np.cos(np.radians(max_turn_deg))
-    out = ink.astype(np.uint8).copy()
-    used: set[int] = set()
-    pairs = []
-    pe = uv[ends]
-    lab = labels[graph.rc[ends, 0], graph.rc[ends, 1]]
-    tan = np.array(tangents)
-    gap = pe[None, :, :] - pe[:, None, :]  # i → j
-    dist = np.linalg.norm(gap, axis=2)
-    with np.errstate(invalid="ignore", divide="ignore"):
-        g = gap / dist[..., None]
-        facing = ((np.einsum("ik,ijk->ij", tan, g) >= cos_max)
-                  & (np.einsum("jk,ijk->ij", tan, -g) >= cos_max))
-    cand = np.argwhere(np.triu(facing & (dist > 0) & (dist <= max_px)
-                               & (lab[:, None] != lab[None, :]), 1))
-    pairs = [(float(dist[i, j]), int(i), int(j)) for i, j in cand]
-    if not pairs:
-        return ink
-    for _d, i, j in sorted(pairs):
-        if i in used or j in used:
+        out_dir = uv[e] - uv[cur]
+        norm = float(np.linalg.norm(out_dir))
+        if norm == 0:
             continue
-        used |= {i, j}
-        a, b = ends[i], ends[j]
-        w = max(1, int(round(2 * min(radius[tuple(graph.rc[a])], radius[tuple(graph.rc[b])]))))
-        pa = tuple(int(v) for v in graph.rc[a][::-1])
-        pb = tuple(int(v) for v in graph.rc[b][::-1])
-        cv2.line(out, pa, pb, 1, w, cv2.LINE_8)
-    return out.astype(bool)
+        out_dir /= norm
+        rel = uv - uv[e]
+        dist = np.linalg.norm(rel, axis=1)
+        ok = (dist > 0) & (dist <= max_px) & (piece != piece[e])
+        if not ok.any():
+            continue
+        cand = np.flatnonzero(ok)
+        facing = (rel[cand] @ out_dir) >= cos_max * dist[cand]
+        cand = cand[facing]
+        if len(cand) == 0:
+            continue
+        t = int(cand[np.argmin(dist[cand])])
+        edges[(min(int(e), t), max(int(e), t))] = BRIDGE_COST * float(dist[t])
+    if not edges:
+        return graph
+    (r, c), w = np.array(list(edges)).T, np.array(list(edges.values()))
+    extra = sparse.csr_matrix((np.r_[w, w], (np.r_[r, c], np.r_[c, r])), shape=adj.shape)
+    return skeleton.SkeletonGraph(graph.rc, (adj + extra).tocsr(), graph.shape)
 
 
 def _extend_ends(points: np.ndarray, ink: np.ndarray, end_radius: list[float],

@@ -24,6 +24,7 @@ from teachingbot_cli.errors import StorageError, TBError, describe_os_error
 COMMAND_MODULES = (
     "data",
     "characters",
+    "sheet",
     "style",
     "robot",
     "learner",

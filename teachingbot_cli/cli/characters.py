@@ -28,6 +28,25 @@ def _char(text: str) -> str:
     return text
 
 
+def _detected(writing) -> str:
+    """One phrase on how the box was found."""
+    d = writing.detection
+    if not d:
+        return f"{writing.frame} frame"
+    parts = [f"{writing.frame} frame"]
+    if d.get("method") == "markers":
+        parts.append(f"{d.get('markers_used', 0)} markers")
+        if d.get("label"):
+            parts.append(f"label {d['label'].split('|')[2]}")
+    elif d.get("method") == "sheet":
+        parts.append("sheet found" + (", box found" if d.get("box_found") else ""))
+    elif d.get("box_found"):
+        parts.append("box found")
+    if d.get("turned_deg"):
+        parts.append(f"turned back {d['turned_deg']}°")
+    return ", ".join(parts)
+
+
 def register(root: typer.Typer) -> None:
     app = typer.Typer(help="Reference characters: images, waypoints, validation, and "
                       "learner-image extraction.", no_args_is_help=True)
@@ -129,50 +148,65 @@ def register(root: typer.Typer) -> None:
     def extract_cmd(
         image: Annotated[Path, typer.Argument(help="learner image: photo, scan or render")],
         char: Annotated[str, typer.Option("--char", "-c", help="the character written")],
-        frame: Annotated[Literal["box", "ink"], typer.Option(
-            help="box: the image is the character box (resize only); ink: a photo, fit the "
-            "ink's bounding box to the reference's")] = "box",
+        frame: Annotated[Literal["auto", "markers", "box", "ink"], typer.Option(
+            help="auto: the sheet's markers, else the sheet and its printed box, else the "
+            "ink's extent; markers: the printed sheet's markers only; box: the image is the "
+            "character box (resize only); ink: fit the ink's bounding box to the "
+            "reference's")] = "auto",
+        key: Annotated[str | None, typer.Option(
+            help="the writing's key (e.g. 木/pretest/1): a labelled sheet of another writing "
+            "is refused")] = None,
         protocol: ProtocolOpt = "paper",
         strict: Annotated[bool, typer.Option(
             help="exit 1 unless every stroke is found and no ink is left unexplained")] = False,
         figure: Annotated[Path | None, typer.Option(
-            "--figure", help="also draw the found strokes into this PNG")] = None,
+            "--figure", help="also draw the detection and the found strokes into this PNG")]
+        = None,
         as_json: JsonOpt = False,
     ) -> None:
-        """Split a learner's image into the reference's strokes (waypoints and statuses).
+        """Split a learner's photo, scan or image into the reference's strokes (waypoints and
+        statuses, in the S×S box frame).
 
-        Exits 0 and reports doubtful or missing strokes; with --strict it exits 1 then.
+        Exits 0 and reports doubtful or missing strokes (and no_ink for a blank page); with
+        --strict it exits 1 then. A photo that cannot be read honestly (the wrong writing,
+        several boxes, a sideways photo that cannot be turned back) is a one-line error.
         """
+        from teachingbot_cli.characters.photo import extract
         from teachingbot_cli.characters.reference import reference_for
-        from teachingbot_cli.characters.segment import extract_writing, read_image
+        from teachingbot_cli.characters.segment import read_image
 
         proto = _protocol(protocol)
         ref = reference_for(proto, _char(char))
-        writing = extract_writing(read_image(image), ref, frame,  # type: ignore[arg-type]
-                                  proto.characters.segmentation)
+        picture = read_image(image)
+        writing = extract(picture, ref, frame, proto.page.char_box_m * 1000.0, key,
+                          proto.characters.segmentation)
         if figure is not None:
-            from teachingbot_cli.characters.figure import writing_figure
+            from teachingbot_cli.characters.figure import photo_figure
 
             figure.parent.mkdir(parents=True, exist_ok=True)
-            writing_figure(ref, writing, figure)
+            photo_figure(picture, ref, writing, figure)
         if as_json:
             print_json({"image": str(image), **writing.as_dict()})
         else:
             from rich.table import Table
 
-            table = Table(title=f"{image.name}: {char} ({frame} frame, "
+            table = Table(title=f"{image.name}: {char} ({_detected(writing)}, "
                           f"{writing.binarisation} threshold)")
             for col in ("stroke", "status", "score", "n", "reason"):
                 table.add_column(col)
             for k, st in enumerate(writing.statuses):
                 colour = {"found": "green", "doubtful": "yellow", "missing": "red"}[st.status]
                 table.add_row(str(k + 1), f"[{colour}]{st.status}[/]", f"{st.score:.2f}",
-                              str(ref.counts[k]), st.reason)
+                              str(ref.counts[k]), "" if writing.no_ink else st.reason)
             console.print(table)
             for issue in writing.issues:
                 console.print(f"[yellow]note:[/] {issue}")
-            console.print("all strokes found" if writing.ok else
-                          "[yellow]not every stroke was found cleanly[/]")
+            if writing.detection.get("orientation"):
+                console.print(f"[yellow]note:[/] orientation {writing.detection['orientation']}")
+            console.print({"ok": "all strokes found", "no_ink": "no_ink: nothing is written",
+                           "incomplete": "[yellow]incomplete: a stroke is missing[/]",
+                           "doubtful": "[yellow]doubtful: not every stroke was found "
+                           "cleanly[/]"}[writing.status])
         if strict and not writing.ok:
             raise typer.Exit(1)
 
