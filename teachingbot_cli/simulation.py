@@ -2,9 +2,10 @@
 
 The study (``study.session``) talks to a participant only through a writing source, a hand on
 the handle (simulation) and an operator. This module builds them: a simulated participant
-becomes the simulated learner (``learner``) with the MuJoCo robot; a person gets the camera,
-scanner-folder or robot-pen-path capture and the console operator. It is the one place outside
-``learner`` that imports the learner, so that the teaching system never does.
+becomes the simulated learner (``learner``) with the MuJoCo robot; a person gets the prompted
+images, scanner-folder, camera or robot-pen-path capture and the console operator. It is the
+one place outside ``learner`` that imports the learner, so that the teaching system never
+does.
 """
 
 from __future__ import annotations
@@ -118,8 +119,8 @@ def human_parts(participant, protocol, kind: str, robot: str | None, operator=No
 
     if kind == "simulated":
         raise TBError(f"participant {participant.id} is a person: choose how writings are "
-                      "captured with --capture prompt, --capture folder:DIR or --capture "
-                      "robot-path")
+                      "captured with --capture prompt, --capture folder:DIR, --capture camera:N "
+                      "or --capture robot-path")
     tell = getattr(op, "tell", None)
     if kind == "prompt":
         source = PromptedImages(op, protocol.capture, n_strokes, announce=tell)
@@ -127,13 +128,24 @@ def human_parts(participant, protocol, kind: str, robot: str | None, operator=No
         _, _, folder = kind.partition(":")
         if not folder:
             raise TBError("--capture folder needs the folder: --capture folder:DIR")
-        source = WatchedFolder(Path(folder), protocol.capture, n_strokes, announce=tell)
+        source = WatchedFolder(Path(folder), protocol.capture, n_strokes, announce=tell,
+                               matcher=_label_matcher(participant, protocol))
+    elif kind.startswith("camera"):
+        from teachingbot_cli.study.sources import CameraSource, console_confirm
+
+        _, _, device = kind.partition(":")
+        if device and not device.isdigit():
+            raise TBError(f"--capture {kind}: the camera is a number, e.g. --capture camera:0")
+        confirm = getattr(op, "confirm_capture", None) or console_confirm
+        source = CameraSource(int(device or 0), protocol.capture, n_strokes, confirm,
+                              protocol.page.char_box_m * 1000.0, participant.id, announce=tell)
     elif kind == "robot-path":
         from teachingbot_cli.study.robot_capture import RobotPenPath
 
         source = RobotPenPath(factory, protocol, n_strokes)
     else:
-        raise TBError(f"--capture {kind!r}: use simulated, prompt, folder:DIR or robot-path")
+        raise TBError(f"--capture {kind!r}: use simulated, prompt, folder:DIR, camera:N or "
+                      "robot-path")
     return ParticipantParts(source, None, factory, op)
 
 
@@ -148,3 +160,12 @@ def check_participant(participant_path, population_path) -> None:
     if participant.kind == "simulated":
         params_for(participant.level, population_path, participant.learner,
                    source=participant.path)
+
+
+def _label_matcher(participant, protocol):
+    """Sheet-label matching for a watched folder (``[capture] match_labels``)."""
+    if not protocol.capture.match_labels:
+        return None
+    from teachingbot_cli.study.sources import LabelMatcher
+
+    return LabelMatcher(participant.id, protocol.page.char_box_m * 1000.0)

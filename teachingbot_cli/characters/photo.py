@@ -868,3 +868,64 @@ def extract(image: np.ndarray, reference: ReferenceCharacter, frame: str = "auto
     if frame in ("box", "ink"):
         return segment.extract_writing(image, reference, frame, config)  # type: ignore[arg-type]
     raise DataError(f"unknown frame {frame!r}: use {', '.join(FRAMES)}")
+
+
+def read_labels(image: np.ndarray, box_mm: float, size: int = 128) -> list[sheet.SheetLabel]:
+    """The sheet labels a picture shows: through the markers when they are seen (exact, fast),
+    else by searching the picture for a QR code."""
+    _, grey8 = prepare(image)
+    markers = sheet.detect_markers(grey8)
+    labels = []
+    for s in sorted({m.slot for m in markers}):
+        fix = sheet.locate_box(markers, s, box_mm, size)
+        if fix is not None:
+            lab = sheet.read_label(grey8, fix.homography, box_mm, size)
+            if lab is not None:
+                labels.append(lab)
+    if labels or markers:
+        return labels
+    lab = sheet.decode_label(sheet.shrink(grey8, 2000 / max(grey8.shape)))
+    return [lab] if lab is not None else []
+
+
+@dataclass(frozen=True)
+class ViewCheck:
+    """Whether a camera frame is good enough to keep: the sheet (or its markers) in view and
+    sharp. ``sharpness`` is the 99.5th percentile of |Laplacian| of the upright box (or sheet)
+    over its grey range: blur lowers it whatever the lighting."""
+
+    ok: bool
+    reason: str
+    sharpness: float
+    labels: tuple[sheet.SheetLabel, ...] = ()
+
+
+def check_view(image: np.ndarray, box_mm: float, min_sharpness: float) -> ViewCheck:
+    import cv2
+
+    bgr, grey8 = prepare(image)
+    markers = sheet.detect_markers(grey8)
+    if markers:
+        slot = max({m.slot for m in markers}, key=lambda s: sum(m.slot == s for m in markers))
+        fix = sheet.locate_box(markers, slot, box_mm, 128)
+        to_work = _scale(WORK_PX / 128) @ fix.homography
+        region = _warp(bgr, to_work, (WORK_PX, WORK_PX))
+        labels = tuple(read_labels(image, box_mm))
+    else:
+        quad = find_sheet(grey8)
+        if quad is None:
+            return ViewCheck(False, "neither the sheet's markers nor the sheet's edges are in "
+                             "view: hold the whole sheet in front of the camera", 0.0)
+        target = np.array([[0, 0], [600, 0], [600, 848], [0, 848]], np.float32)
+        to_work = cv2.getPerspectiveTransform(quad.astype(np.float32), target)
+        region = _warp(bgr, to_work, (600, 848))
+        labels = ()
+    g = cv2.cvtColor((region * 255).astype(np.uint8), cv2.COLOR_BGR2GRAY)
+    lap = np.abs(cv2.Laplacian(g, cv2.CV_32F, ksize=3))
+    lo, hi = np.percentile(g, [1, 99])
+    sharp = float(np.percentile(lap, 99.5)) / max(float(hi - lo), 1.0)
+    if sharp < min_sharpness:
+        return ViewCheck(False, f"the picture is blurred (sharpness {sharp:.2f} < "
+                         f"{min_sharpness:g}): hold the sheet still and let the camera focus",
+                         sharp, labels)
+    return ViewCheck(True, "", sharp, labels)

@@ -122,6 +122,12 @@ class SheetLabel:
         return base_key(self.key)
 
 
+def printable(text: str) -> str:
+    """``text`` with every non-ASCII character as its code point: the sheet never shows the
+    character itself (and needs no CJK font)."""
+    return "".join(c if ord(c) < 128 else f"U+{ord(c):04X}" for c in text)
+
+
 def base_key(key: str) -> str:
     """A writing key without its retry suffix (``木/pretest/1/retry1`` → ``木/pretest/1``): a
     retry is written on a fresh copy of the same sheet."""
@@ -251,7 +257,7 @@ def page_items(page: SheetPage) -> dict[str, list]:
             grid += [((ox + b / 2, oy), (ox + b / 2, oy + b)), ((ox, oy + b / 2), (ox + b, oy + b / 2))]
         if page.grid == "mi":
             grid += [((ox, oy), (ox + b, oy + b)), ((ox + b, oy), (ox, oy + b))]
-        caption = page.captions[slot] if slot < len(page.captions) else label.key
+        caption = page.captions[slot] if slot < len(page.captions) else printable(label.key)
         tx, ty = geo.text
         texts.append((tx + ox, ty + oy, caption, min(3.0, marker_mm(b) * 0.2)))
     return {"rects": rects, "borders": borders, "grid": grid, "texts": texts}
@@ -317,7 +323,8 @@ def write_sheets(pages: Sequence[SheetPage], path: str | os.PathLike[str],
     matplotlib.use("Agg", force=False)
     import matplotlib.pyplot as plt
     from matplotlib.backends.backend_pdf import PdfPages
-    from matplotlib.patches import Rectangle
+    from matplotlib.patches import PathPatch, Rectangle
+    from matplotlib.path import Path as MplPath
 
     out = Path(path)
     suffix = out.suffix.lower()
@@ -327,8 +334,11 @@ def write_sheets(pages: Sequence[SheetPage], path: str | os.PathLike[str],
         raise DataError("no writings to print")
     out.parent.mkdir(parents=True, exist_ok=True)
 
-    def figure(page: SheetPage):
+    def figure(page: SheetPage, raster_dpi: float | None = None):
         w, h = page.layout.size_mm
+        if raster_dpi:  # whole pixels at exactly dpi/25.4 px per mm: the page is ≤ ½ px short
+            w = round(w / 25.4 * raster_dpi) / raster_dpi * 25.4
+            h = round(h / 25.4 * raster_dpi) / raster_dpi * 25.4
         fig = plt.figure(figsize=(w / 25.4, h / 25.4))
         ax = fig.add_axes((0.0, 0.0, 1.0, 1.0))
         ax.set_xlim(0, w)
@@ -342,8 +352,14 @@ def write_sheets(pages: Sequence[SheetPage], path: str | os.PathLike[str],
         for ox, oy, b in items["borders"]:
             ax.add_patch(Rectangle((ox, oy), b, b, fill=False, ec=(BORDER_GREY,) * 3,
                                    lw=BORDER_MM * pt_per_mm))
-        for x, y, rw, rh in items["rects"]:
-            ax.add_patch(Rectangle((x, y), rw, rh, fc="black", ec="none", lw=0,
+        if items["rects"]:  # every black cell in one compound path: one object per page
+            r = np.asarray(items["rects"], float)
+            x0, y0, x1, y1 = r[:, 0], r[:, 1], r[:, 0] + r[:, 2], r[:, 1] + r[:, 3]
+            verts = np.stack([np.c_[x0, y0], np.c_[x1, y0], np.c_[x1, y1], np.c_[x0, y1],
+                              np.c_[x0, y0]], axis=1).reshape(-1, 2)
+            codes = np.tile([MplPath.MOVETO] + [MplPath.LINETO] * 3 + [MplPath.CLOSEPOLY],
+                            len(r))
+            ax.add_patch(PathPatch(MplPath(verts, codes), fc="black", ec="none", lw=0,
                                    antialiased=False))
         for x, y, text, size_mm in items["texts"]:
             ax.text(x, y, text, ha="center", va="center", fontsize=size_mm * pt_per_mm,
@@ -362,7 +378,7 @@ def write_sheets(pages: Sequence[SheetPage], path: str | os.PathLike[str],
     else:
         for i, page in enumerate(pages, 1):
             target = out if len(pages) == 1 else out.with_name(f"{out.stem}-{i:02d}{out.suffix}")
-            fig = figure(page)
+            fig = figure(page, dpi)
             fig.savefig(target, dpi=dpi)
             plt.close(fig)
             written.append(target)

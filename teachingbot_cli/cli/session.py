@@ -160,7 +160,8 @@ def register(root: typer.Typer) -> None:
         lab: Annotated[Path | None, typer.Option(
             help="lab file of the FR3: pen holder, tip, calibrated sheet (labs/)")] = None,
         capture: Annotated[str | None, typer.Option(
-            help="override the protocol's capture: simulated, prompt, folder:DIR, robot-path")] = None,
+            help="override the protocol's capture: simulated, prompt, folder:DIR, camera:N, "
+            "robot-path")] = None,
         json_out: Annotated[bool, typer.Option("--json", help="print the summary as JSON")] = False,
         live: Annotated[bool, typer.Option(
             help="show the session in Foxglove as it runs (a WebSocket server on this machine)")] = False,

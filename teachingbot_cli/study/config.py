@@ -8,7 +8,7 @@ from pydantic import Field, field_validator, model_validator
 
 from teachingbot_cli.config import Section
 
-CaptureKind = Literal["simulated", "prompt", "folder", "robot-path"]
+CaptureKind = Literal["simulated", "prompt", "folder", "camera", "robot-path"]
 
 MIN_PRETEST_WRITINGS = 2
 """Usable pre-test writings a character needs: the style model (GMM/GMR, and K_r from its mean)
@@ -34,8 +34,8 @@ class StudyConfig(Section):
     seed: int = Field(ge=0, description="study seed: group split, block order, character order")
     capture: CaptureKind = Field(
         description="default source of unguided writings: the simulated learner, images the "
-        "operator is prompted for, images dropped into a watched folder, or the pen path the "
-        "robot records in transparent mode"
+        "operator is prompted for, images dropped into a watched folder, pictures taken with "
+        "a camera (camera:N), or the pen path the robot records in transparent mode"
     )
 
     @field_validator("repetitions")
@@ -92,9 +92,11 @@ class CaptureConfig(Section):
         description="image: extract waypoints from the writing's image (the paper); pen_path: "
         "resample the recorded pen path"
     )
-    image_frame: Literal["box", "ink"] = Field(
+    image_frame: Literal["box", "ink", "auto", "markers"] = Field(
         description="box: the image is the character box (scan of the printed box, rendered "
-        "trial); ink: crop to the ink (photo with an unknown box)"
+        "trial); ink: crop to the ink (photo with an unknown box); auto: a photo or scan of "
+        "the sheet (its markers, else the sheet and its printed box, else the ink); markers: "
+        "the printed sheet's markers only"
     )
     max_retries: int = Field(
         ge=0, description="extra writings asked for when one cannot be split into strokes"
@@ -104,3 +106,15 @@ class CaptureConfig(Section):
     duration_per_stroke_s: float = Field(
         gt=0, description="writing duration assumed per stroke when no pen path times it, s"
     )
+    match_labels: bool = Field(
+        True, description="watched folder and camera: take the image whose sheet label names "
+        "the writing asked for (images of other writings wait for theirs; another "
+        "participant's sheet is refused); unlabelled images are taken in arrival order")
+    camera_min_sharpness: float = Field(
+        0.4, gt=0, description="camera: retake when the sheet's sharpness (99.5th percentile "
+        "of |Laplacian| over the grey range of the upright box) is below this")
+    camera_attempts: int = Field(
+        5, ge=1, description="camera: pictures tried per writing before giving up")
+    camera_warmup_frames: int = Field(
+        3, ge=0, description="camera: frames dropped before the kept one (stale buffers, "
+        "exposure settling)")

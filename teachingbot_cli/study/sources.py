@@ -6,6 +6,12 @@
   or camera's output folder); the writing is timed from the moment it was asked for until the
   image file appears. That over-estimates (it includes taking the picture), and the protocol's
   per-stroke duration is a floor, so an image dropped in at once does not make a 0 s writing.
+  Images of the printed practice sheet (``tb sheet make``) are matched to their writing by the
+  sheet's label (:class:`LabelMatcher`), not by arrival order.
+- :class:`CameraSource` (``camera:N``): the operator shows the sheet to a camera (OpenCV
+  ``VideoCapture``) and confirms; the frame is kept if the sheet or its markers are in view,
+  it is sharp, and its label names the writing asked for — otherwise the operator is told why
+  and the picture is retaken.
 
 Either way the image is read as stored (``characters.segment.read_image``) and returned
 unprocessed: the study extracts the waypoints exactly as it does for a simulated trial. An
@@ -19,6 +25,7 @@ from __future__ import annotations
 
 import time
 from collections.abc import Callable
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
@@ -68,7 +75,9 @@ class WatchedFolder:
 
     def __init__(self, folder: Path, capture: CaptureConfig, n_strokes: Callable[[str], int],
                  clock: Callable[[], float] = time.monotonic, sleep: Callable[[float], None] = time.sleep,
-                 announce: Callable[[str], None] | None = None):
+                 announce: Callable[[str], None] | None = None,
+                 matcher: LabelMatcher | None = None):
+        self.matcher = matcher
         self.folder = Path(folder)
         if not self.folder.is_dir():
             raise TBError(f"{self.folder}: watched folder does not exist; create it or give "
@@ -97,7 +106,20 @@ class WatchedFolder:
         unreadable = _Unreadable(self.capture.max_retries, request)
         while True:
             new = [p for p in self._images() if p.name not in self._seen]
-            if new and self._stable(new[0]):
+            if self.matcher is not None and new:
+                n_bad = len(unreadable.paths)
+                picked = self.matcher.pick(request, new, self._stable, self._seen, self.announce,
+                                           unreadable)
+                if len(unreadable.paths) > n_bad:
+                    waiting_since = self.clock()
+                if picked is not None:
+                    path, image, notes = picked
+                    elapsed = self.clock() - t0
+                    floor = self.capture.duration_per_stroke_s * self.n_strokes(request.char)
+                    return CapturedWriting(image, None, float(max(floor, elapsed)),
+                                           {"image_file": str(path), "waited_s": round(elapsed, 3),
+                                            **notes})
+            elif new and self._stable(new[0]):
                 path = new[0]
                 self._seen.add(path.name)
                 try:
@@ -140,3 +162,196 @@ class _Unreadable:
             raise TBError(f"writing {self.request.key}: {len(self.paths)} unreadable image(s) "
                           f"({names}), as many as [capture] max_retries = {self.max_retries} "
                           f"allows; the last: {error}") from None
+
+
+# ------------------------------------------------------------------------- sheet labels
+
+@dataclass
+class LabelMatcher:
+    """Matches images to writings by the practice sheet's label (``characters.sheet``).
+
+    Of the new, complete images the one whose label names the writing asked for is taken (a
+    retry, ``…/retry1``, is written on a copy of the same sheet). An image labelled for another
+    writing of this participant is left for its own request; an image of another participant's
+    sheet is refused (announced and set aside). Images without a readable label are taken in
+    arrival order, and the notes say so. Labels are read once per file.
+    """
+
+    participant: str
+    box_mm: float
+    read_labels: Callable[[Any], list] | None = None
+    _cache: dict | None = None
+
+    def labels_of(self, path: Path, image) -> list:
+        if self._cache is None:
+            self._cache = {}
+        key = (path.name, path.stat().st_mtime_ns)
+        if key not in self._cache:
+            reader = self.read_labels
+            if reader is None:
+                from teachingbot_cli.characters.photo import read_labels as reader
+            self._cache[key] = reader(image, self.box_mm)
+        return self._cache[key]
+
+    def pick(self, request: WritingRequest, paths: list[Path], stable: Callable[[Path], bool],
+             seen: set[str], announce: Callable[[str], None],
+             unreadable: _Unreadable | None = None):
+        """(path, image, notes) of the image for ``request``, or None to keep waiting. An
+        unreadable image is set aside and counted in ``unreadable`` (``[capture]
+        max_retries``)."""
+        from teachingbot_cli.characters.sheet import base_key
+        from teachingbot_cli.errors import DataError
+
+        wanted = base_key(request.key)
+        unlabelled = None
+        for p in paths:
+            if not stable(p):
+                continue
+            try:
+                image = read_image(p)
+            except DataError as e:
+                seen.add(p.name)
+                if unreadable is not None:
+                    unreadable.add(p, e)
+                announce(f"{e} — put the image of {request.key} in again")
+                continue
+            labels = self.labels_of(p, image)
+            mine = [lab for lab in labels if lab.participant == self.participant]
+            if labels and not mine:
+                seen.add(p.name)
+                announce(f"{p.name}: refused: the sheet of participant {labels[0].participant} "
+                         f"({labels[0].key}), not of {self.participant}")
+                continue
+            hit = [lab for lab in mine if lab.base_key == wanted]
+            if hit:
+                seen.add(p.name)
+                return p, image, {"label": hit[0].encode(), "matched_by": "label"}
+            if mine:
+                announce(f"{p.name} shows writing {mine[0].key}, not {request.key}: kept for "
+                         "its own turn")
+                continue
+            if unlabelled is None:
+                unlabelled = (p, image)
+        if unlabelled is not None:
+            p, image = unlabelled
+            seen.add(p.name)
+            return p, image, {"label": None, "matched_by": "arrival order (no sheet label)"}
+        return None
+
+
+# ------------------------------------------------------------------------------ camera
+
+class CameraSource:
+    """Pictures from a camera (OpenCV ``VideoCapture``), taken when the operator confirms.
+
+    For each writing the operator is asked to show the finished sheet to the camera and
+    confirm. The frame (after ``camera_warmup_frames`` dropped ones) is kept when the sheet's
+    markers or its edges are in view, it is sharp enough (``camera_min_sharpness``) and,
+    with ``match_labels``, its label names this participant's writing; otherwise the
+    operator is told why and asked again, up to ``camera_attempts`` pictures. The writing is
+    timed from the request to the confirmation (per-stroke floor as for the watched folder).
+    ``video`` builds the capture object (``cv2.VideoCapture`` by default; tests pass a fake).
+    """
+
+    def __init__(self, device: int, capture: CaptureConfig, n_strokes: Callable[[str], int],
+                 confirm: Callable[[str], bool], box_mm: float, participant: str,
+                 video: Callable[[int], Any] | None = None,
+                 clock: Callable[[], float] = time.monotonic,
+                 announce: Callable[[str], None] | None = None):
+        self.device = int(device)
+        self.capture = capture
+        self.n_strokes = n_strokes
+        self.confirm = confirm
+        self.box_mm = float(box_mm)
+        self.participant = participant
+        self.clock = clock
+        self.announce = announce or (lambda _msg: None)
+        self._video = video
+        self._cap = None
+
+    def _camera(self):
+        if self._cap is None:
+            make = self._video
+            if make is None:
+                import cv2
+
+                make = cv2.VideoCapture
+            cap = make(self.device)
+            if not cap.isOpened():
+                raise TBError(f"camera {self.device} cannot be opened: check that it is "
+                              "connected and not in use, or choose another camera:N")
+            self._cap = cap
+        return self._cap
+
+    def close(self) -> None:
+        if self._cap is not None:
+            self._cap.release()
+            self._cap = None
+
+    def _frame(self):
+        cap = self._camera()
+        frame = None
+        for _ in range(self.capture.camera_warmup_frames + 1):
+            ok, img = cap.read()
+            if ok and img is not None:
+                frame = img
+        return frame
+
+    def write(self, request: WritingRequest) -> CapturedWriting:
+        from teachingbot_cli.characters.photo import check_view
+        from teachingbot_cli.characters.sheet import base_key
+
+        t0 = self.clock()
+        elapsed = None
+        last = ""
+        prompt = (f"writing {request.key}: when it is finished, hold the whole sheet in front "
+                  f"of camera {self.device} and confirm")
+        for attempt in range(1, self.capture.camera_attempts + 1):
+            if not self.confirm(prompt if attempt == 1 else f"{last} — confirm to retake"):
+                raise TBError(f"the picture of writing {request.key} was not taken (the "
+                              "operator cancelled)")
+            if elapsed is None:
+                elapsed = self.clock() - t0
+            frame = self._frame()
+            if frame is None:
+                last = f"camera {self.device} gave no picture"
+                self.announce(last)
+                continue
+            view = check_view(frame, self.box_mm, self.capture.camera_min_sharpness)
+            if not view.ok:
+                last = view.reason
+                self.announce(f"retake: {last}")
+                continue
+            label = None
+            if self.capture.match_labels and view.labels:
+                mine = [lab for lab in view.labels if lab.participant == self.participant
+                        and lab.base_key == base_key(request.key)]
+                if not mine:
+                    shown = view.labels[0]
+                    last = (f"the camera shows the sheet of {shown.participant} {shown.key}, "
+                            f"not {self.participant} {request.key}: show the right sheet")
+                    self.announce(f"retake: {last}")
+                    continue
+                label = mine[0].encode()
+            floor = self.capture.duration_per_stroke_s * self.n_strokes(request.char)
+            return CapturedWriting(frame, None, float(max(floor, elapsed)),
+                                   {"camera": self.device, "attempts": attempt,
+                                    "sharpness": round(view.sharpness, 3), "label": label})
+        raise TBError(f"camera {self.device}: no usable picture of writing {request.key} after "
+                      f"{self.capture.camera_attempts} tries ({last})")
+
+    def snapshot(self) -> dict[str, Any]:
+        return {}
+
+    def restore(self, snapshot: dict[str, Any]) -> None:
+        pass
+
+
+def console_confirm(message: str) -> bool:
+    """Ask on the terminal: Enter takes the picture, ``c`` cancels."""
+    from rich.console import Console
+    from rich.prompt import Prompt
+
+    ans = Prompt.ask(f"{message} — [Enter] take the picture, [c]ancel", choices=["", "c"],
+                     default="", show_choices=False, console=Console(stderr=True))
+    return ans == ""

@@ -76,9 +76,9 @@ def measure(captured: CapturedWriting, reference: ReferenceCharacter, page: Page
         if captured.pen_path is not None:
             return from_pen_path(captured.pen_path, reference, duration)
         raise DataError("the writing came with neither an image nor a pen path")
-    from teachingbot_cli.characters.segment import extract_writing
+    from teachingbot_cli.characters.photo import extract
 
-    ex = extract_writing(captured.image, reference, frame=image_frame)
+    ex = extract(captured.image, reference, frame=image_frame, box_mm=page.char_box_m * 1000.0)
     metres = ex.waypoints.map(page.to_metres, unit="m")
     return Measured(
         metres,

@@ -1,0 +1,132 @@
+"""The printable practice sheet: true scale, markers and labels read back from the printed file."""
+
+from __future__ import annotations
+
+import json
+import re
+
+import cv2
+import numpy as np
+import pytest
+
+from teachingbot_cli.characters import sheet
+from teachingbot_cli.errors import DataError
+from tests.conftest import assert_one_line_error
+
+
+def test_the_box_is_at_true_scale_and_fits_a4_and_letter():
+    for paper in ("a4", "letter"):
+        lay = sheet.sheet_layout(paper, 200.0)
+        assert len(lay.origins) == 1
+        x, y = lay.origins[0]
+        w, h = sheet.PAPERS_MM[paper]
+        x0, y0, x1, y1 = lay.geometry.cell
+        assert x + x0 >= sheet.MIN_MARGIN_MM - 1e-9 and x + x1 <= w - sheet.MIN_MARGIN_MM + 1e-9
+        assert y + y0 >= sheet.MIN_MARGIN_MM and y + y1 <= h - sheet.MIN_MARGIN_MM
+    small = sheet.sheet_layout("a4", 50.0)  # small boxes share a page, without overlapping
+    x0, y0, x1, y1 = small.geometry.cell
+    cells = [(x + x0, y + y0, x + x1, y + y1) for x, y in small.origins]
+    assert len(cells) == 9
+    for i, a in enumerate(cells):
+        assert a[0] >= sheet.MIN_MARGIN_MM and a[2] <= 210 - sheet.MIN_MARGIN_MM
+        for b in cells[i + 1:]:
+            assert a[2] <= b[0] or b[2] <= a[0] or a[3] <= b[1] or b[3] <= a[1]
+    with pytest.raises(DataError, match="does not fit"):
+        sheet.sheet_layout("letter", 260.0)
+    with pytest.raises(DataError, match="paper"):
+        sheet.sheet_layout("a3", 200.0)
+
+
+def test_labels_round_trip_and_foreign_codes_are_not_labels():
+    lab = sheet.SheetLabel("P0-1", "木/pretest/2", 200.0, 0)
+    assert sheet.SheetLabel.decode(lab.encode()) == lab
+    assert sheet.SheetLabel.decode("https://example.org") is None
+    assert sheet.SheetLabel.decode("TB1|P0-1|木/pretest/2|x|0") is None
+    assert sheet.base_key("木/pretest/1/retry2") == "木/pretest/1"
+    assert sheet.base_key("木/teaching/3") == "木/teaching/3"
+    with pytest.raises(DataError):
+        sheet.SheetLabel("P|1", "木/pretest/1", 200.0, 0).encode()
+
+
+def test_the_printed_png_gives_the_box_within_a_fifth_of_a_millimetre(tmp_path):
+    """Matplotlib prints the sheet; OpenCV reads it back: the box corners the markers give
+    agree with the layout (an independent renderer and reader)."""
+    lab = sheet.SheetLabel("P0-1", "口/evaluation/1", 200.0, 0)
+    page = sheet.SheetPage(sheet.sheet_layout("a4", 200.0), (lab,), "header", ("caption",))
+    dpi = 150
+    (png,) = sheet.write_sheets([page], tmp_path / "s.png", dpi=dpi)
+    img = cv2.imread(str(png), cv2.IMREAD_GRAYSCALE)
+    px_mm = dpi / 25.4
+    assert abs(img.shape[0] - 297 * px_mm) < 1 and abs(img.shape[1] - 210 * px_mm) < 1
+    markers = sheet.detect_markers(img)
+    assert [m.id for m in markers] == [0, 1, 2, 3]
+    fix = sheet.locate_box(markers, 0, 200.0, 128)
+    corners = cv2.perspectiveTransform(np.array([[[0, 0], [128, 0], [128, 128], [0, 128]]],
+                                                float), np.linalg.inv(fix.homography))[0]
+    ox, oy = page.layout.origins[0]
+    truth = np.array([[ox, oy], [ox + 200, oy], [ox + 200, oy + 200], [ox, oy + 200]]) * px_mm
+    assert np.abs(corners - truth).max() / px_mm < 0.2
+    assert sheet.read_label(img, fix.homography, 200.0, 128) == lab
+
+
+def test_the_pdf_has_the_paper_size_in_points(tmp_path):
+    lab = sheet.SheetLabel("P0-1", "口/evaluation/1", 150.0, 0)
+    pages = [sheet.SheetPage(sheet.sheet_layout("letter", 150.0), (lab,))] * 2
+    (pdf,) = sheet.write_sheets(pages, tmp_path / "s.pdf")
+    text = pdf.read_bytes().decode("latin-1")
+    boxes = re.findall(r"/MediaBox \[ 0 0 ([\d.]+) ([\d.]+) \]", text)
+    assert len(boxes) == 2
+    w, h = map(float, boxes[0])
+    assert w == pytest.approx(215.9 / 25.4 * 72) and h == pytest.approx(279.4 / 25.4 * 72)
+
+
+def test_the_sheets_hold_every_unguided_writing_in_session_order(quick_protocol):
+    from teachingbot_cli.study.assignment import assign
+    from teachingbot_cli.study.sheets import session_writings
+
+    s = quick_protocol.study
+    chars = quick_protocol.characters.set
+    writings = session_writings(quick_protocol, "P0-1", 0)
+    keys = [w.key for w in writings]
+    # L pre-test + L evaluation per character; M practice writings for the unguided (FC) ones
+    counts = {c: {"一": 1, "乙": 1, "丨": 1}.get(c, 3) for c in chars}
+    plan = assign("P0-1", 0, chars, counts, s.methods, s.seed, s.counterbalance, s.block_order)
+    fc = [c for c, m in plan.schedule if m == "FC"]
+    assert len(keys) == len(chars) * 2 * s.repetitions + len(fc) * s.iterations
+    assert [k.split("/")[0] for k in keys[::2 * s.repetitions]][:2] == \
+        [c for c, _ in plan.schedule][:2]
+    first = plan.schedule[0][0]
+    assert keys[:2] == [f"{first}/pretest/1", f"{first}/pretest/2"]
+    assert all(f"{c}/teaching/{m}" in keys for c in fc for m in range(1, s.iterations + 1))
+    assert all("U+" in w.caption and w.char not in w.caption for w in writings)
+
+
+def test_sheet_make_writes_the_chosen_sheets(tb, tmp_path):
+    res = tb("sheet", "make", "--protocol", "quick", "--participant", "P0-1", "--out",
+             str(tmp_path / "p.pdf"), "--writing", "口/pretest/1/retry1", "--writing",
+             "口/evaluation/2", "--json")
+    assert res.exit_code == 0, res.stderr
+    doc = json.loads(res.stdout)
+    assert doc["writings"] == ["口/pretest/1", "口/evaluation/2"] and doc["pages"] == 2
+    assert doc["box_mm"] == 200.0 and (tmp_path / "p.pdf").is_file()
+    png = tb("sheet", "make", "--protocol", "quick", "--participant", "P0-1", "--out",
+             str(tmp_path / "r.png"), "--writing", "口/pretest/2", "--dpi", "80")
+    assert png.exit_code == 0, png.stderr
+    assert cv2.imread(str(tmp_path / "r.png")).shape[:2] == (round(297 / 25.4 * 80),
+                                                              round(210 / 25.4 * 80))
+
+
+@pytest.mark.parametrize("args, needle", [
+    (("--writing", "木/pretest/9"), "not an unguided writing"),
+    (("--grid", "dots"), "--grid"),
+    (("--paper", "a5"), "a5"),
+])
+def test_sheet_make_bad_options_are_one_line_errors(tb, tmp_path, args, needle):
+    res = tb("sheet", "make", "--participant", "P0-1", "--out", str(tmp_path / "x.pdf"), *args)
+    assert_one_line_error(res, needle)
+
+
+def test_sheet_make_refuses_other_file_types(tb, tmp_path):
+    res = tb("sheet", "make", "--participant", "P0-1", "--out", str(tmp_path / "x.svg"),
+             "--writing", "十/pretest/1")
+    assert_one_line_error(res, ".pdf or .png")
