@@ -55,10 +55,12 @@ SHEET_PX = 1100  # long side of the rectified sheet searched for a box
 FIND_PX = 720  # long side of the copy the sheet is looked for in
 SPECK_MM = 2.0  # ink blobs spanning less than this are dust
 DOT_WIDTHS = 3.0  # ... and so are blobs shorter than 3 pen widths (a pen's dot is longer)
-MIN_INK_CONTRAST = 0.05  # ink is at least 5 % darker than the (flattened) paper …
+MIN_INK_CONTRAST = 0.04  # ink is at least 4 % darker than the (flattened) paper …
+STRONG_INK = 0.08  # … and some of it at least 8 % (a blank page's print and noise is not)
 GAP_MM = 8.0  # that lie farther than this from the writing (dry-pen pieces lie closer)
 NO_INK_MM = 5.0  # a writing has at least one blob spanning this
 BORDER_MASK = 0.012  # share of the box side masked along its printed border
+EDGE_BAND = 0.04  # blobs lying mostly this close to the box's edge are not writing
 ZOOM_BELOW = 0.6  # a writing whose ink box is below 0.6 of the reference's is zoomed
 GAP_PX = 8.0  # dry-pen gaps up to 8 px (S = 128: 12 mm of a 200 mm box) are bridged between
 # facing stroke ends
@@ -241,17 +243,111 @@ def _from_markers(bgr, grey8, markers, box_mm, size, key, detection) -> Located:
     if label is not None and abs(label.box_mm - box_mm) > 0.5:
         raise Refused(f"the sheet was printed for a {label.box_mm:g} mm box, the protocol's box "
                       f"is {box_mm:g} mm: print the sheet with this protocol")
-    detection.update({"method": "markers", "slot": slot, "markers_used": len(fix.markers),
-                      "marker_rms_px": round(fix.rms_px, 3),
+    if len(fix.markers) < 2:
+        # one marker's corners extrapolated over the box are not exact: the box comes from
+        # the sheet's outline and the page layout (the marker says which corner is which),
+        # else from the sheet and its printed border, the marker saying which way is up
+        detection.update({"slot": slot, "label": label.encode() if label else None})
+        quad = find_sheet(grey8)
+        placed = _box_from_layout(quad, fix.markers[0], box_mm, size) if quad is not None \
+            else None
+        if placed is None:
+            detection["method"] = "one marker: orientation only"
+            loc = _without_markers(bgr, grey8, box_mm, size, "auto", key, detection)
+            if loc.frame == "box":
+                loc.frame = "markers"
+            _turn_by_marker(loc, fix.markers[0])
+            return loc
+        paper, h_box = placed
+        detection.update({"method": "one marker + sheet layout", "paper": paper,
+                          "sheet_corners_px": np.round(quad, 2).tolist()})
+        fix = sheet.BoxFix(slot, h_box, fix.markers, float("nan"))
+    detection.setdefault("method", "markers")
+    detection.update({"slot": slot, "markers_used": len(fix.markers),
+                      "marker_rms_px": round(fix.rms_px, 3) if np.isfinite(fix.rms_px) else None,
                       "label": label.encode() if label else None})
-    # the homography from the markers → the work image (box at WORK_PX)
-    to_work = _scale(WORK_PX / size) @ fix.homography
+    # the homography from the markers, refined by the box's printed border → the work image
+    image_to_box = fix.homography
+    refined = refine_by_border(bgr, fix.homography, box_mm, size)
+    if refined is not None:
+        shift = np.abs(_apply(np.linalg.inv(refined), _BOX_CORNERS * size)
+                       - _apply(np.linalg.inv(fix.homography), _BOX_CORNERS * size)).max()
+        detection["border_refined_px"] = round(float(shift), 2)
+        image_to_box = refined
+    to_work = _scale(WORK_PX / size) @ image_to_box
     work = _warp(bgr, to_work, (WORK_PX, WORK_PX))
-    box_img = _apply(np.linalg.inv(fix.homography),
-                     np.array([[0, 0], [size, 0], [size, size], [0, size]], float))
+    box_img = _apply(np.linalg.inv(image_to_box), _BOX_CORNERS * size)
     detection["box_corners_px"] = np.round(box_img, 2).tolist()
-    detection["turned_deg"] = _turn_of(fix.homography)
+    detection["turned_deg"] = _turn_of(image_to_box)
     return Located("markers", work, to_work, _scale(size / WORK_PX), detection, label, True, True)
+
+
+_BOX_CORNERS = np.array([[0, 0], [1, 0], [1, 1], [0, 1]], float)
+REFINE_MARGIN = 0.06  # the border is looked for in the box ± 6 %
+REFINE_BAND = 0.035  # … within 3.5 % of where the markers put each side
+REFINE_MAX_SHIFT = 0.04  # a refinement moving a corner more than 4 % of the box is not taken
+
+
+def refine_by_border(bgr: np.ndarray, image_to_box: np.ndarray, box_mm: float, size: int
+                     ) -> np.ndarray | None:
+    """The box's homography from its printed border, near where the markers put it.
+
+    The markers sit outside the box, so lens distortion, a bent page or a marker seen alone
+    (one marker's four corners extrapolated over the box) leave the box a few pixels off. The
+    border is a thin grey line: each side is fitted (robust line fit) to the line pixels in a
+    band around its expected place, away from the markers and the QR code, and the four
+    intersections give the homography. None when a side is not found or the refinement
+    would move a corner too far (then the markers' own homography is used).
+    """
+    import cv2
+
+    r = 600
+    m = REFINE_MARGIN
+    k = r / (1 + 2 * m)  # work px per box side
+    to_work = np.array([[k / size, 0, m * k], [0, k / size, m * k], [0, 0, 1.0]]) @ image_to_box
+    work = _warp(bgr, to_work, (r, r))
+    lines = line_map(flatten(work, stroke_px=0.02 * k))
+    geo = sheet.box_geometry(box_mm)
+    mk = sheet.marker_mm(box_mm) / box_mm
+    qx, _, qs = geo.qr
+    q0, q1 = qx / box_mm, (qx + qs) / box_mm
+    pts = np.argwhere(lines)[:, ::-1].astype(np.float64) + 0.5
+    u = pts / k - m  # box units
+    band = REFINE_BAND
+    fits = []
+    for side in range(4):
+        if side in (0, 2):  # top, bottom: y = 0 / 1, free of the markers and the QR code
+            y0 = 0.0 if side == 0 else 1.0
+            t = u[:, 0]
+            ok = (np.abs(u[:, 1] - y0) < band) & (t > mk + 0.02) & (t < 1 - mk - 0.02)
+            if side == 0:
+                ok &= (t < q0 - 0.02) | (t > q1 + 0.02)
+        else:  # right, left: x = 1 / 0
+            x0 = 1.0 if side == 1 else 0.0
+            t = u[:, 1]
+            ok = (np.abs(u[:, 0] - x0) < band) & (t > 0.05) & (t < 0.95)
+        sel = pts[ok]
+        if len(sel) < 0.25 * k:
+            return None
+        if len(sel) > 1500:
+            sel = sel[:: len(sel) // 1500 + 1]
+        vx, vy, px, py = cv2.fitLine(sel.astype(np.float32), cv2.DIST_HUBER, 0, 0.01, 0.01).ravel()
+        fits.append((np.array([px, py], float), np.array([vx, vy], float)))
+    top, right, bottom, left = fits
+    corners = []
+    for (p, a), (q, b) in ((left, top), (top, right), (right, bottom), (bottom, left)):
+        mat = np.array([a, -b]).T
+        if abs(np.linalg.det(mat)) < 1e-9:
+            return None
+        t_, _ = np.linalg.solve(mat, q - p)
+        corners.append(p + t_ * a)
+    corners = np.array(corners)
+    expected = (_BOX_CORNERS + m) * k
+    if np.abs(corners - expected).max() > REFINE_MAX_SHIFT * k:
+        return None
+    work_to_box = cv2.getPerspectiveTransform(corners.astype(np.float32),
+                                              (_BOX_CORNERS * size).astype(np.float32))
+    return work_to_box.astype(np.float64) @ to_work
 
 
 def _turn_of(image_to_box: np.ndarray) -> int:
@@ -287,10 +383,10 @@ def find_sheet(grey8: np.ndarray) -> np.ndarray | None:
         return None
     k = 1 + int(np.argmax(stats[1:, cv2.CC_STAT_AREA]))
     area = stats[k, cv2.CC_STAT_AREA]
-    if area < 0.08 * sh * sw or area > 0.97 * sh * sw:
+    if area < 0.02 * sh * sw or area > 0.97 * sh * sw:
         return None
     comp = (labels == k).astype(np.uint8)
-    touches = (comp[0].any() + comp[-1].any() + comp[:, 0].any() + comp[:, -1].any())
+    touches = int(comp[0].any()) + int(comp[-1].any()) + int(comp[:, 0].any()) + int(comp[:, -1].any())
     if touches >= 3:
         return None  # the paper fills the picture
     contours, _ = cv2.findContours(comp, cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_NONE)
@@ -451,6 +547,43 @@ def _without_markers(bgr, grey8, box_mm, size, frame, key, detection) -> Located
     return loc
 
 
+def _box_from_layout(quad: np.ndarray, marker: sheet.Marker, box_mm: float, size: int
+                     ) -> tuple[str, np.ndarray] | None:
+    """(paper, image → box homography) from the sheet's outline and the page layout: the
+    assignment of the outline's corners to the page's whose layout puts the seen marker where
+    it is (within 8 mm) wins. None when no paper size and assignment fits."""
+    import cv2
+
+    best = None
+    for paper, (w, h) in sheet.PAPERS_MM.items():
+        layout = sheet.sheet_layout(paper, box_mm)
+        if marker.slot >= len(layout.origins):
+            continue
+        ox, oy = layout.origins[marker.slot]
+        expected = layout.geometry.markers[marker.role] + (ox, oy)
+        page = np.array([[0, 0], [w, 0], [w, h], [0, h]], np.float32)
+        for shift in range(4):
+            src = np.roll(quad, -shift, axis=0).astype(np.float32)
+            to_page = cv2.getPerspectiveTransform(src, page).astype(np.float64)
+            err = float(np.abs(_apply(to_page, marker.corners) - expected).max())
+            if err < 8.0 and (best is None or err < best[0]):
+                to_box = np.array([[size / box_mm, 0, -ox * size / box_mm],
+                                   [0, size / box_mm, -oy * size / box_mm], [0, 0, 1.0]])
+                best = (err, paper, to_box @ to_page)
+    return None if best is None else (best[1], best[2])
+
+
+def _turn_by_marker(loc: Located, marker: sheet.Marker) -> None:
+    """Turn the work image so that the marker's up (its left side, bottom to top) is up."""
+    c = _apply(loc.to_work, marker.corners)
+    up = c[0] - c[3]
+    ang = np.degrees(np.arctan2(up[0], -up[1]))  # 0: up; 90: up points right
+    k = (-int(round(ang / 90.0))) % 4
+    _turn_located(loc, k)
+    loc.rotation_known = True
+    loc.detection["turned_deg"] = (loc.detection.get("turned_deg", 0) + 90 * k) % 360
+
+
 def _turn_located(loc: Located, k: int) -> None:
     """Turn the work image clockwise by k·90° (and its map with it)."""
     k %= 4
@@ -474,7 +607,7 @@ def flatten(bgr: np.ndarray, stroke_px: float | None = None) -> np.ndarray:
     k = int(max(5, (stroke_px or 0.03 * max(h, w)) * f * 2.5)) | 1
     kernel = np.ones((k, k), np.uint8)  # a square: separable, fast
     paper = cv2.morphologyEx(small, cv2.MORPH_CLOSE, kernel, borderType=cv2.BORDER_REPLICATE)
-    paper = cv2.GaussianBlur(paper, (0, 0), k / 3)
+    paper = cv2.GaussianBlur(paper, (0, 0), 1.5)  # smooth the plateaus, keep shadow edges
     paper = cv2.resize(paper, (w, h), interpolation=cv2.INTER_LINEAR)
     return np.clip(bgr / np.maximum(paper, 0.03), 0.0, 1.0)
 
@@ -517,8 +650,8 @@ def ink_mask(dark: np.ndarray, px_per_mm: float, min_contrast: float) -> InkMask
         return None
     v8 = np.clip(cand * 255, 0, 255).astype(np.uint8).reshape(-1, 1)
     t_otsu, _ = cv2.threshold(v8, 0, 255, cv2.THRESH_BINARY + cv2.THRESH_OTSU)
-    strong_t = max(float(t_otsu) / 255, med + 6 * noise)
-    weak_t = max(med + 4 * noise, med + 0.45 * (strong_t - med))
+    strong_t = max(float(t_otsu) / 255, med + 6 * noise, med + STRONG_INK)
+    weak_t = max(med + 4 * noise, med + 0.45 * (strong_t - med), med + MIN_INK_CONTRAST)
     strong = d >= strong_t
     weak = d >= weak_t
     # weak ink is kept only next to strong ink (at most a pen's width away)
@@ -715,6 +848,8 @@ def extract_photo(image: np.ndarray, reference: ReferenceCharacter, box_mm: floa
     ink = m.ink
     if loc.frame == "ink":
         ink = _drop_border_blobs(ink, band + 2)
+    else:
+        ink = _drop_edge_blobs(ink, int(round(EDGE_BAND * max(hh, ww))))
     lines_bw = line_map(flat)
     if band > 0:  # the box's own border is no line across the box
         lines_bw[:band], lines_bw[-band:], lines_bw[:, :band], lines_bw[:, -band:] = 0, 0, 0, 0
@@ -772,6 +907,23 @@ def _no_ink(reference: ReferenceCharacter, loc: Located, why: str) -> segment.Ex
     return segment.no_ink_writing(reference, loc.frame, why, loc.detection, h3)
 
 
+def _drop_edge_blobs(ink: np.ndarray, band: int, share: float = 0.5) -> np.ndarray:
+    """In the box: blobs that lie mostly (``share``) within ``band`` of its edge are what is
+    left of the printed border, a shadow's edge or the desk, not writing (a stroke that runs
+    into the edge lies mostly inside)."""
+    import cv2
+
+    n, labels, stats, _ = cv2.connectedComponentsWithStats(ink.astype(np.uint8), connectivity=8)
+    if n <= 1:
+        return ink
+    edge = np.zeros(ink.shape, bool)
+    edge[:band], edge[-band:], edge[:, :band], edge[:, -band:] = True, True, True, True
+    near = np.bincount(labels[edge & ink], minlength=n)
+    drop = near > share * stats[:, cv2.CC_STAT_AREA]
+    drop[0] = False
+    return ink & ~drop[labels]
+
+
 def _drop_border_blobs(ink: np.ndarray, margin: int) -> np.ndarray:
     """Without a box, ink touching the picture's edge is background (desk, another sheet)."""
     import cv2
@@ -792,8 +944,9 @@ def _orientation(ink: np.ndarray, reference: ReferenceCharacter, loc: Located) -
     or 180°, or every turn when no sheet is seen — is judged by how well the reference fits
     the writing turned each way (capped symmetric chamfer in the ink frame). A turn the
     picture's own orientation does not suggest is taken only when it fits clearly better
-    (``TURN_GAIN``). A landscape picture without a visible sheet whose writing fits about as
-    well upright as sideways is refused: it may be a page photographed sideways.
+    (``TURN_GAIN``). Refused rather than guessed: a sheet lying sideways whose writing fits
+    about as well either way up, and a landscape picture without a visible sheet whose writing
+    fits about as well upright as sideways (it may be a page photographed sideways).
     """
     det = loc.detection
     on_sheet = det.get("method") == "sheet"
@@ -829,6 +982,10 @@ def _orientation(ink: np.ndarray, reference: ReferenceCharacter, loc: Located) -
         choice = best if residual[best] <= TURN_GAIN * r0 else 0
     rival = min((v for k, v in residual.items() if k != choice), default=np.inf)
     if rival * TURN_GAIN < residual[choice]:
+        if on_sheet and det.get("sideways"):
+            raise Refused("the sheet lies sideways in the photo and the writing does not show "
+                          "which way is up: turn the photo upright, or use the printed sheet "
+                          "(its markers fix the orientation)")
         if not on_sheet and choice % 2 == 0 and loc.work.shape[1] > 1.15 * loc.work.shape[0] \
                 and min(residual.get(1, np.inf), residual.get(3, np.inf)) * TURN_GAIN < r0:
             raise Refused("the picture is landscape, shows no sheet edge or markers, and the "

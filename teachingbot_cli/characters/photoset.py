@@ -239,7 +239,8 @@ def draw_writing(canvas_shape: tuple[int, int], strokes_px: list[np.ndarray], pe
 # ----------------------------------------------------------------------------- paper
 
 def paper_page(spec: CaseSpec, rng: np.random.Generator, box_mm: float, px_per_mm: float,
-               participant: str, key: str) -> tuple[np.ndarray, tuple[float, float], dict]:
+               participant: str, key: str, force: dict | None = None
+               ) -> tuple[np.ndarray, tuple[float, float], dict]:
     """The printed page (BGR float32 in [0, 1]) and the box's top-left corner on it (mm)."""
     import cv2
 
@@ -249,6 +250,7 @@ def paper_page(spec: CaseSpec, rng: np.random.Generator, box_mm: float, px_per_m
     info: dict = {"paper": paper}
     if spec.markers:
         grid = _pick(rng, ("none", "tian", "mi"), (0.6, 0.3, 0.1))
+        grid = (force or {}).get("grid", grid)
         label = sheet.SheetLabel(participant, key, box_mm, 0)
         page = sheet.SheetPage(layout, (label,), header="TeachingBot practice sheet",
                                captions=(f"{participant} · U+{ord(spec.char):04X}",), grid=grid)
@@ -261,6 +263,7 @@ def paper_page(spec: CaseSpec, rng: np.random.Generator, box_mm: float, px_per_m
         p_kind = {"scan": (0.3, 0.3, 0.15, 0.25), "photo": (0.3, 0.3, 0.15, 0.25),
                   "hard": (0.2, 0.45, 0.15, 0.2)}[spec.family]
         kind = _pick(rng, ("box", "grid", "lined", "plain"), p_kind)
+        kind = (force or {}).get("sheet", kind)
         info["sheet"] = kind
         if kind in ("box", "grid"):
             origin = (float(rng.uniform(4, w - box_mm - 4)) if w - box_mm > 8 else origin[0],
@@ -459,14 +462,24 @@ def camera_for(page_mm: tuple[float, float], rng: np.random.Generator, family: F
 # ---------------------------------------------------------------------------- making
 
 def make_case(spec: CaseSpec, data: CharacterData, box_mm: float = 200.0, size: int = 128,
-              participant: str = "P9-9") -> Synthetic:
-    """Generate one case (deterministic in ``spec``)."""
+              participant: str = "P9-9", force: dict | None = None) -> Synthetic:
+    """Generate one case (deterministic in ``spec``).
+
+    ``force`` pins what a test needs instead of what the seed drew (every random draw is still
+    made, so the rest of the case stays as the seed has it): ``small`` (bool), ``pen``
+    (felt/ball/brush/pencil), ``dry`` (share skipped), ``sheet`` (box/grid/lined/plain,
+    without markers), ``grid`` (none/tian/mi, with markers), ``turn`` (clockwise quarter
+    turns of the photo), ``portrait`` (the photo's frame; a landscape frame shows the page
+    sideways).
+    """
+    force = force or {}
     import cv2
 
     from teachingbot_cli.seeding import stream
 
     rng = stream(spec.seed, "photoset", spec.family, int(spec.markers), spec.char, spec.kind)
     small = spec.kind == "normal" and rng.random() < {"scan": 0.1, "photo": 0.1, "hard": 0.3}[spec.family]
+    small = bool(force.get("small", small))
     strokes_box = writing_strokes(data, size, rng, small)
     drawn = list(range(len(strokes_box)))
     if spec.kind == "blank":
@@ -475,6 +488,13 @@ def make_case(spec: CaseSpec, data: CharacterData, box_mm: float = 200.0, size: 
         drawn.remove(int(rng.integers(len(strokes_box))))
     extra = extra_stroke(strokes_box, size, rng) if spec.kind == "extra" else None
     pen = choose_pen(rng, spec.family, box_mm, small)
+    if "pen" in force or "dry" in force:
+        kind = force.get("pen", pen.kind)
+        width = pen.width_mm if kind == pen.kind else \
+            {"felt": 2.5, "ball": 0.8, "brush": 3.5, "pencil": 1.0}[kind]
+        pen = Pen(kind, width, (80.0, 78.0, 76.0) if kind == "pencil" else pen.colour_bgr,
+                  0.5 if kind == "pencil" else pen.darkness, float(force.get("dry", pen.dry)),
+                  pen.texture)
     key = f"{spec.char}/pretest/{spec.seed % 3 + 1}"
 
     # the output picture's size and the page raster's resolution
@@ -484,11 +504,11 @@ def make_case(spec: CaseSpec, data: CharacterData, box_mm: float = 200.0, size: 
     else:
         long_side = int(rng.uniform(1400, 2600) if spec.family == "photo" else rng.uniform(1800, 3600))
         aspect = _pick(rng, (4 / 3, 16 / 9, 3 / 2))
-        portrait = rng.random() < 0.75
+        portrait = bool(force.get("portrait", rng.random() < 0.75))
         out_size = (int(long_side / aspect), long_side) if portrait else (long_side, int(long_side / aspect))
         fill = rng.uniform(0.55, 0.9) if spec.family == "photo" else rng.uniform(0.3, 0.75)
         px_mm = float(np.clip(max(out_size) * fill / 297 * 1.25, 3.0, 9.0))
-    page, origin, info = paper_page(spec, rng, box_mm, px_mm, participant, key)
+    page, origin, info = paper_page(spec, rng, box_mm, px_mm, participant, key, force)
     # the writing, in page px
     to_page = box_mm / size * px_mm
     off = np.array(origin) * px_mm
@@ -500,7 +520,7 @@ def make_case(spec: CaseSpec, data: CharacterData, box_mm: float = 200.0, size: 
     page = page * (1 - cover[..., None] * (1 - ink))
     _specks(page, rng, px_mm, int(rng.integers(3, 25)))
     page_mm = (page.shape[1] / px_mm, page.shape[0] / px_mm)
-    params = {"pen": pen.__dict__, "small": small, "drawn": drawn, **info}
+    params = {"pen": pen.__dict__, "small": small, "drawn": drawn, "key": key, **info}
 
     if spec.family == "scan":
         image, fwd = _scan(page, px_mm, rng)
@@ -511,6 +531,7 @@ def make_case(spec: CaseSpec, data: CharacterData, box_mm: float = 200.0, size: 
     if spec.family != "scan":
         turn = int(_pick(rng, (0, 1, 2, 3), (0.8, 0.07, 0.06, 0.07) if spec.family == "photo"
                          else (0.65, 0.12, 0.11, 0.12)))
+    turn = int(force.get("turn", turn))
     grey_out = spec.family == "scan" and rng.random() < 0.3
     ih, iw = image.shape[:2]
     image = np.rot90(image, -turn).copy() if turn else image  # clockwise turns

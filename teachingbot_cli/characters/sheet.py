@@ -42,7 +42,7 @@ ROLES = ("top-left", "top-right", "bottom-right", "bottom-left")
 LABEL_PREFIX = "TB1"
 BORDER_MM = 0.35
 BORDER_GREY = 0.55  # the printed box border: mid grey, lighter than any pen
-GRID_BGR = (150, 150, 235)  # light red of practice paper (BGR, 0–255)
+GRID_BGR = (175, 175, 250)  # light red: seen by the writer, absent from the ink map (BGR)
 GRIDS = ("none", "tian", "mi")
 QR_SCALE = 1.3
 
@@ -447,11 +447,19 @@ def detect_markers(grey: np.ndarray) -> list[Marker]:
     h, w = grey.shape
     small = shrink(grey, DETECT_SIDE / max(h, w))
     scale = small.shape[1] / w
-    corners, ids, _ = _detector().detectMarkers(small)
-    if ids is None:
+    detector = _detector()
+    corners, ids, _ = detector.detectMarkers(small)
+    seen = [] if ids is None else list(zip(corners, ids.ravel(), strict=True))
+    if len(seen) % MARKERS_PER_BOX and scale < 1:
+        # some of a box's markers are missing: small or blurred ones show at full size
+        more, more_ids, _ = detector.detectMarkers(grey)
+        if more_ids is not None and len(more_ids) > len(seen):
+            seen = list(zip(more, more_ids.ravel(), strict=True))
+            scale = 1.0
+    if not seen:
         return []
     found: dict[int, Marker] = {}
-    for c, i in zip(corners, ids.ravel(), strict=True):
+    for c, i in seen:
         pts = c.reshape(4, 2).astype(np.float32)
         if scale < 1:
             pts = (pts + 0.5) / scale - 0.5
