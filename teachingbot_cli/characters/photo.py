@@ -60,10 +60,15 @@ STRONG_INK = 0.08  # … and some of it at least 8 % (a blank page's print and n
 GAP_MM = 8.0  # that lie farther than this from the writing (dry-pen pieces lie closer)
 NO_INK_MM = 5.0  # a writing has at least one blob spanning this
 BORDER_MASK = 0.012  # share of the box side masked along its printed border
+PRINT_COLOUR_TOL = 0.12  # ink on a printed line differs from the print by this in a channel,
+PRINT_DARKER_TOL = 0.15  # … or is this much darker
+PRINTED_LINE_MM = 1.5  # printed lines look thinner than this, blur included (pens are wider)
 EDGE_BAND = 0.04  # blobs lying mostly this close to the box's edge are not writing
 ZOOM_BELOW = 0.6  # a writing whose ink box is below 0.6 of the reference's is zoomed
 GAP_PX = 8.0  # dry-pen gaps up to 8 px (S = 128: 12 mm of a 200 mm box) are bridged between
 # facing stroke ends
+DUST_PX = 3.0  # blobs under 3 px of the S frame (5 mm of a 200 mm box) left by cleaning
+AGREE_PX = 2.5  # readings whose strokes lie this close (px of S, 2 % of the box) agree
 TURN_GAIN = 0.8  # a turn is taken when it fits with ≤ 0.8 of the residual as photographed
 PAPER_RATIOS = {"a4": 297 / 210, "letter": 279.4 / 215.9}
 
@@ -268,7 +273,9 @@ def _from_markers(bgr, grey8, markers, box_mm, size, key, detection) -> Located:
                       "label": label.encode() if label else None})
     # the homography from the markers, refined by the box's printed border → the work image
     image_to_box = fix.homography
-    refined = refine_by_border(bgr, fix.homography, box_mm, size)
+    refined = None
+    if len(fix.markers) < MARKERS_FOR_EXACT or not fix.rms_px < 1.0:
+        refined = refine_by_border(bgr, fix.homography, box_mm, size)
     if refined is not None:
         shift = np.abs(_apply(np.linalg.inv(refined), _BOX_CORNERS * size)
                        - _apply(np.linalg.inv(fix.homography), _BOX_CORNERS * size)).max()
@@ -283,8 +290,9 @@ def _from_markers(bgr, grey8, markers, box_mm, size, key, detection) -> Located:
 
 
 _BOX_CORNERS = np.array([[0, 0], [1, 0], [1, 1], [0, 1]], float)
+MARKERS_FOR_EXACT = 4  # with fewer markers seen the box's printed border refines the map
 REFINE_MARGIN = 0.06  # the border is looked for in the box ± 6 %
-REFINE_BAND = 0.035  # … within 3.5 % of where the markers put each side
+REFINE_BAND = 0.02  # … within 2 % of where the markers put each side
 REFINE_MAX_SHIFT = 0.04  # a refinement moving a corner more than 4 % of the box is not taken
 
 
@@ -311,26 +319,46 @@ def refine_by_border(bgr: np.ndarray, image_to_box: np.ndarray, box_mm: float, s
     mk = sheet.marker_mm(box_mm) / box_mm
     qx, _, qs = geo.qr
     q0, q1 = qx / box_mm, (qx + qs) / box_mm
-    pts = np.argwhere(lines)[:, ::-1].astype(np.float64) + 0.5
-    u = pts / k - m  # box units
     band = REFINE_BAND
     fits = []
     for side in range(4):
-        if side in (0, 2):  # top, bottom: y = 0 / 1, free of the markers and the QR code
-            y0 = 0.0 if side == 0 else 1.0
-            t = u[:, 0]
-            ok = (np.abs(u[:, 1] - y0) < band) & (t > mk + 0.02) & (t < 1 - mk - 0.02)
+        # sample the side across its length; at each place take the line pixel nearest to
+        # where the markers put the border (the desk or the page's edge may lie behind it)
+        horizontal = side in (0, 2)
+        expect = (0.0 if side in (0, 3) else 1.0 + 0.0)
+        if horizontal:
+            ts = np.linspace(mk + 0.02, 1 - mk - 0.02, 120)
             if side == 0:
-                ok &= (t < q0 - 0.02) | (t > q1 + 0.02)
-        else:  # right, left: x = 1 / 0
-            x0 = 1.0 if side == 1 else 0.0
-            t = u[:, 1]
-            ok = (np.abs(u[:, 0] - x0) < band) & (t > 0.05) & (t < 0.95)
-        sel = pts[ok]
-        if len(sel) < 0.25 * k:
+                ts = ts[(ts < q0 - 0.02) | (ts > q1 + 0.02)]
+        else:
+            ts = np.linspace(0.05, 0.95, 120)
+        offs = np.arange(-band, band + 1e-9, 1.0 / k)
+        found = []
+        for t in ts:
+            if horizontal:
+                xs = np.full(len(offs), t)
+                ys = expect + offs
+            else:
+                xs = expect + offs
+                ys = np.full(len(offs), t)
+            cols = np.clip(((xs + m) * k).astype(int), 0, r - 1)
+            rows = np.clip(((ys + m) * k).astype(int), 0, r - 1)
+            hit = lines[rows, cols]
+            if not hit.any():
+                continue
+            j = np.flatnonzero(hit)
+            nearest = j[np.argmin(np.abs(offs[j]))]
+            # the centre of the run of line pixels through the nearest one
+            lo = hi = nearest
+            while lo > 0 and hit[lo - 1]:
+                lo -= 1
+            while hi < len(hit) - 1 and hit[hi + 1]:
+                hi += 1
+            o = 0.5 * (offs[lo] + offs[hi])
+            found.append((t, expect + o) if horizontal else (expect + o, t))
+        if len(found) < 0.4 * len(ts):
             return None
-        if len(sel) > 1500:
-            sel = sel[:: len(sel) // 1500 + 1]
+        sel = (np.array(found) + m) * k
         vx, vy, px, py = cv2.fitLine(sel.astype(np.float32), cv2.DIST_HUBER, 0, 0.01, 0.01).ravel()
         fits.append((np.array([px, py], float), np.array([vx, vy], float)))
     top, right, bottom, left = fits
@@ -724,7 +752,8 @@ def line_map(flat: np.ndarray) -> np.ndarray:
     return d > med + max(5 * noise, 0.03)
 
 
-def remove_straight_lines(ink: np.ndarray, lines_bw: np.ndarray, min_len_px: float
+def remove_straight_lines(ink: np.ndarray, lines_bw: np.ndarray, min_len_px: float,
+                          max_width_px: float = np.inf, flat: np.ndarray | None = None
                           ) -> tuple[np.ndarray, int]:
     """Thin printed straight lines across the picture (ruled or squared paper, a grey or
     photocopied grid) — not handwriting.
@@ -736,7 +765,9 @@ def remove_straight_lines(ink: np.ndarray, lines_bw: np.ndarray, min_len_px: flo
     map, is left alone even where a stroke runs along it). Its pixels are removed from the
     ink where the ink is no wider than the line there, and only if the line is clearly
     thinner than the writing (at most 0.7 of its mean width): a stroke that crosses a line or
-    runs along it keeps its own width.
+    runs along it keeps its own width, and with ``flat`` (the flattened colour picture) ink of
+    another colour than the print, or clearly darker, stays even where it is as thin as the
+    line. Lines wider than ``max_width_px`` are never print.
     """
     import cv2
 
@@ -754,10 +785,10 @@ def remove_straight_lines(ink: np.ndarray, lines_bw: np.ndarray, min_len_px: flo
     line_dist = cv2.distanceTransform(u8, cv2.DIST_L2, 3)
     grown = cv2.dilate(u8, np.ones((3, 3), np.uint8)) > 0
     ink_grown = cv2.dilate(ink.astype(np.uint8), np.ones((3, 3), np.uint8)) > 0
-    writing_width = None
     out = ink.copy()
     bands = np.zeros((h, w), bool)
     removed = 0
+    candidates: list[tuple[np.ndarray, float, int]] = []
     done: list[tuple[float, float]] = []
     for rho, theta in lines[:60]:
         if any(abs(rho - r) < 4 and abs(theta - t) < 0.02 for r, t in done):
@@ -790,17 +821,51 @@ def remove_straight_lines(ink: np.ndarray, lines_bw: np.ndarray, min_len_px: flo
                          for o in range(-4, 5)], axis=0)
         lw = max(1.0, 2.0 * float(np.median(across[idx[0]:idx[-1] + 1])))
         k = int(2 * np.ceil(lw)) + 3
+        # the Hough line is ±2 px and ±½° off: refit it to its own pixels before cutting
+        near_line = np.zeros((h, w), np.uint8)
+        cv2.line(near_line, (int(xs[0]), int(ys[0])), (int(xs[-1]), int(ys[-1])), 1, 9)
+        own = np.argwhere((near_line > 0) & lines_bw & ~ink_grown)[:, ::-1].astype(np.float32)
+        p0, p1 = np.array([xs[0], ys[0]], float), np.array([xs[-1], ys[-1]], float)
+        if len(own) > 20:
+            vx, vy, cx, cy = cv2.fitLine(own, cv2.DIST_HUBER, 0, 0.01, 0.01).ravel()
+            d = np.array([vx, vy], float)
+            c0 = np.array([cx, cy], float)
+            p0 = c0 + d * float(np.dot(p0 - c0, d))
+            p1 = c0 + d * float(np.dot(p1 - c0, d))
         band = np.zeros((h, w), np.uint8)
-        cv2.line(band, (int(xs[0]), int(ys[0])), (int(xs[-1]), int(ys[-1])), 1, k)
-        band = band > 0
-        if writing_width is None:
-            writing_width = 4.0 * float(ink_dist[ink].mean())
-        if lw > 0.7 * writing_width:
-            continue  # as wide as the writing: not a printed line
+        cv2.line(band, (int(round(p0[0])), int(round(p0[1]))),
+                 (int(round(p1[0])), int(round(p1[1]))), 1, k)
+        candidates.append((band > 0, lw, k))
+    if not candidates:
+        return ink, 0
+    on_lines = np.logical_or.reduce([b for b, _, _ in candidates])
+    rest = ink & ~on_lines
+    writing_width = 4.0 * float(ink_dist[rest].mean()) if rest.sum() >= 20 else np.inf
+    darkness = (1.0 - flat.max(axis=2)) if flat is not None else None
+    writing_dark = float(np.median(darkness[rest])) if darkness is not None and \
+        rest.sum() >= 20 else np.inf
+    for band, lw, k in candidates:
+        lighter = darkness is not None and \
+            float(np.median(darkness[band & lines_bw])) <= 0.6 * writing_dark
+        if lw > max_width_px or (lw > 0.7 * writing_width and not lighter):
+            continue  # as wide and dark as the writing, or wider than print: not print
         thick = cv2.dilate((ink_dist >= lw / 2 + 1.0).astype(np.uint8),
                            np.ones((k, k), np.uint8)) > 0
         bands |= band
         cut = band & ~thick & out
+        if flat is not None and cut.any():
+            # ink of another colour or clearly darker than the print along the line stays
+            on_line = flat[band & lines_bw]
+            dk = 1.0 - on_line.max(axis=1)  # the print is most of the line; a stroke on it
+            base = on_line[dk <= np.percentile(dk, 70)]  # is the darkest part: left out
+            print_colour = np.median(base, axis=0)
+            print_dark = float(np.percentile(1.0 - base.max(axis=1), 90))
+            here = flat[cut]
+            other = (np.abs(here - print_colour).max(axis=1) > PRINT_COLOUR_TOL) | \
+                ((1.0 - here.max(axis=1)) > print_dark + PRINT_DARKER_TOL)
+            keep = np.zeros_like(cut)
+            keep[cut] = other
+            cut &= ~keep
         if cut.any():
             out &= ~cut
             removed += 1
@@ -846,14 +911,12 @@ def extract_photo(image: np.ndarray, reference: ReferenceCharacter, box_mm: floa
     if m is None:
         return _no_ink(reference, loc, "nothing darker than the paper in the box")
     ink = m.ink
-    if loc.frame == "ink":
-        ink = _drop_border_blobs(ink, band + 2)
-    else:
-        ink = _drop_edge_blobs(ink, int(round(EDGE_BAND * max(hh, ww))))
+    ink = _drop_edge_blobs(ink, band + int(round(EDGE_BAND * max(hh, ww))))
     lines_bw = line_map(flat)
     if band > 0:  # the box's own border is no line across the box
         lines_bw[:band], lines_bw[-band:], lines_bw[:, :band], lines_bw[:, -band:] = 0, 0, 0, 0
-    ink, n_lines = remove_straight_lines(ink, lines_bw, 0.45 * min(hh, ww))
+    ink, n_lines = remove_straight_lines(ink, lines_bw, 0.45 * min(hh, ww),
+                                         PRINTED_LINE_MM * px_mm, flat)
     pw = pen_width(ink)
     ink, n_specks = remove_specks(ink, SPECK_MM * px_mm, DOT_WIDTHS * pw,
                                   max(GAP_MM * px_mm, 2.5 * pw))
@@ -861,16 +924,73 @@ def extract_photo(image: np.ndarray, reference: ReferenceCharacter, box_mm: floa
                 "printed_lines_removed": n_lines, "specks_removed": n_specks})
     if not ink.any() or segment.specks_only(ink, NO_INK_MM * px_mm):
         return _no_ink(reference, loc, "only specks in the box, no writing")
-    if not loc.rotation_known:
-        k = _orientation(ink, reference, loc)
-        if k:
-            _turn_located(loc, k)
-            ink = np.ascontiguousarray(np.rot90(ink, -k))
-            det["turned_deg"] = 90 * k
+    if loc.rotation_known:
+        return _segment_turned(loc, ink, 0, reference, cfg)
+    choice, rival = _orientation(ink, reference, loc)
+    if rival is None:
+        return _segment_turned(loc, ink, choice, reference, cfg)
+    # the writing fits about as well turned: read it both ways; if the readings agree the
+    # choice does not matter, else it is refused (sideways sheet) or doubtful (upright)
+    first = _segment_turned(_copy(loc), ink, choice, reference, cfg)
+    second = _segment_turned(_copy(loc), ink, rival, reference, cfg)
+    differ = _waypoints_differ(first, second)
+    det = first.detection
+    det["orientation_readings_differ_px"] = round(differ, 2)
+    if differ <= AGREE_PX:
+        det["orientation"] = (f"ambiguous, but both readings agree within {differ:.1f} px: "
+                              "either way gives the same waypoints")
+        return first
+    if det.get("method") == "sheet" and det.get("sideways"):
+        raise Refused("the sheet lies sideways in the photo and the writing does not show "
+                      "which way is up: turn the photo upright, or use the printed sheet "
+                      "(its markers fix the orientation)")
+    if choice % 2 == 0 and rival % 2 == 1 and det.get("method") == "whole image" \
+            and loc.work.shape[1] > 1.15 * loc.work.shape[0]:
+        raise Refused("the picture is landscape, shows no sheet edge or markers, and the "
+                      "writing does not show which way is up: turn the photo upright, or "
+                      "use the printed sheet (its markers fix the orientation)")
+    det["orientation"] = ("ambiguous: the writing fits about as well turned and the readings "
+                          f"differ by {differ:.1f} px; the sheet's markers would make it certain")
+    from dataclasses import replace
+
+    return replace(first, statuses=tuple(
+        segment.StrokeStatus("doubtful", min(st.score, 0.79), ORIENTATION_DOUBT)
+        if st.status == "found" else st for st in first.statuses))
+
+
+def _copy(loc: Located) -> Located:
+    from dataclasses import replace
+
+    return replace(loc, detection=dict(loc.detection))
+
+
+def _waypoints_differ(a: segment.ExtractedWriting, b: segment.ExtractedWriting) -> float:
+    """Largest per-stroke mean distance (box px) between two readings of the same writing."""
+    worst = 0.0
+    for p, q in zip(a.waypoints, b.waypoints, strict=True):
+        if not (np.isfinite(p).all() and np.isfinite(q).all()):
+            if np.isfinite(p).all() != np.isfinite(q).all():
+                return float("inf")
+            continue
+        worst = max(worst, float(np.linalg.norm(p - q, axis=1).mean()))
+    return worst
+
+
+def _segment_turned(loc: Located, ink: np.ndarray, k: int, reference: ReferenceCharacter,
+                    cfg: SegmentationConfig) -> segment.ExtractedWriting:
+    """Segment the cleaned ink of ``loc`` turned by ``k`` quarter turns; waypoints in the box
+    (or, in the ink frame, the ink-normalised) S×S frame."""
+    size = reference.image_size
+    det = loc.detection
+    if k:
+        _turn_located(loc, k)
+        ink = np.ascontiguousarray(np.rot90(ink, -k))
+        det["turned_deg"] = (det.get("turned_deg", 0) + 90 * k) % 360
     to_work = loc.to_work
     ref_box = reference.ink_bbox()
     if loc.frame == "ink":
         coverage, tr = segment.normalise(ink, size, "ink", ref_box)
+        coverage = _drop_dust(coverage, DUST_PX)
         h3 = np.vstack([tr, [0, 0, 1.0]]) @ to_work
         w = segment.segment_coverage(coverage, reference, cfg, "ink", "hysteresis", tr, GAP_PX)
         return _finish(w, h3, det)
@@ -880,10 +1000,12 @@ def extract_photo(image: np.ndarray, reference: ReferenceCharacter, box_mm: floa
     scale = min((r1 - r0) / max(u1 - u0, 1.0), (q1 - q0) / max(v1 - v0, 1.0))
     if scale <= 1 / ZOOM_BELOW:
         coverage, tr = segment.normalise(ink, size, "box")
+        coverage = _drop_dust(coverage, DUST_PX)
         w = segment.segment_coverage(coverage, reference, cfg, loc.frame, "hysteresis", tr, GAP_PX)
         return _finish(w, to_box, det)
     # a small writing: segment it zoomed to the reference's size, then map back into the box
     coverage, tr = segment.normalise(ink, size, "ink", ref_box)
+    coverage = _drop_dust(coverage, DUST_PX)
     det["zoomed"] = round(float(tr[0, 0] * WORK_PX / size), 3)
     zw = segment.segment_coverage(coverage, reference, cfg, loc.frame, "hysteresis", tr, GAP_PX)
     zoom_to_box = loc.work_to_box @ np.linalg.inv(np.vstack([tr, [0, 0, 1.0]]))
@@ -896,10 +1018,32 @@ def extract_photo(image: np.ndarray, reference: ReferenceCharacter, box_mm: floa
     return _finish(w, to_box, det)
 
 
+ORIENTATION_DOUBT = ("the writing looks alike turned by 180° and the photo has no sheet "
+                     "markers, so it may be read upside down: check the figure (--figure), "
+                     "turn the photo upright if needed, or use the printed sheet")
+
+
 def _finish(w: segment.ExtractedWriting, h3: np.ndarray, det: dict) -> segment.ExtractedWriting:
     from dataclasses import replace
 
     return replace(w, homography=h3, detection=det)
+
+
+def _drop_dust(coverage: np.ndarray, min_px: float) -> np.ndarray:
+    """Ink blobs of the S×S coverage spanning less than ``min_px`` are dust left by cleaning
+    (pieces of printed lines, paper texture), not writing."""
+    import cv2
+
+    ink = (coverage >= 0.5).astype(np.uint8)
+    n, labels, stats, _ = cv2.connectedComponentsWithStats(ink, connectivity=8)
+    if n <= 1:
+        return coverage
+    extent = np.maximum(stats[:, cv2.CC_STAT_WIDTH], stats[:, cv2.CC_STAT_HEIGHT])
+    dust = extent < min_px
+    dust[0] = False
+    if not dust.any():
+        return coverage
+    return np.where(dust[labels], 0.0, coverage).astype(coverage.dtype)
 
 
 def _no_ink(reference: ReferenceCharacter, loc: Located, why: str) -> segment.ExtractedWriting:
@@ -908,9 +1052,9 @@ def _no_ink(reference: ReferenceCharacter, loc: Located, why: str) -> segment.Ex
 
 
 def _drop_edge_blobs(ink: np.ndarray, band: int, share: float = 0.5) -> np.ndarray:
-    """In the box: blobs that lie mostly (``share``) within ``band`` of its edge are what is
-    left of the printed border, a shadow's edge or the desk, not writing (a stroke that runs
-    into the edge lies mostly inside)."""
+    """Blobs that lie mostly (``share``) within ``band`` of the picture's edge are what is left
+    of the printed border, a shadow's edge, the desk or the page's edge, not writing (a stroke
+    that runs into the edge lies mostly inside)."""
     import cv2
 
     n, labels, stats, _ = cv2.connectedComponentsWithStats(ink.astype(np.uint8), connectivity=8)
@@ -924,29 +1068,17 @@ def _drop_edge_blobs(ink: np.ndarray, band: int, share: float = 0.5) -> np.ndarr
     return ink & ~drop[labels]
 
 
-def _drop_border_blobs(ink: np.ndarray, margin: int) -> np.ndarray:
-    """Without a box, ink touching the picture's edge is background (desk, another sheet)."""
-    import cv2
-
-    n, labels, stats, _ = cv2.connectedComponentsWithStats(ink.astype(np.uint8), connectivity=8)
-    h, w = ink.shape
-    x0, y0 = stats[:, cv2.CC_STAT_LEFT], stats[:, cv2.CC_STAT_TOP]
-    x1, y1 = x0 + stats[:, cv2.CC_STAT_WIDTH], y0 + stats[:, cv2.CC_STAT_HEIGHT]
-    touch = (x0 <= margin) | (y0 <= margin) | (x1 >= w - margin) | (y1 >= h - margin)
-    touch[0] = True
-    return ~touch[labels] & ink
-
-
-def _orientation(ink: np.ndarray, reference: ReferenceCharacter, loc: Located) -> int:
-    """Clockwise quarter turns that put the writing upright (no markers).
+def _orientation(ink: np.ndarray, reference: ReferenceCharacter, loc: Located
+                 ) -> tuple[int, int | None]:
+    """(clockwise quarter turns that put the writing upright, the rival turn when the fit
+    cannot tell them apart, else None) — without markers.
 
     The sheet's shape settles quarter turns (a page is portrait); what it cannot settle — 0°
     or 180°, or every turn when no sheet is seen — is judged by how well the reference fits
     the writing turned each way (capped symmetric chamfer in the ink frame). A turn the
     picture's own orientation does not suggest is taken only when it fits clearly better
-    (``TURN_GAIN``). Refused rather than guessed: a sheet lying sideways whose writing fits
-    about as well either way up, and a landscape picture without a visible sheet whose writing
-    fits about as well upright as sideways (it may be a page photographed sideways).
+    (``TURN_GAIN``); a rival within that margin is returned for :func:`extract_photo` to read
+    both ways.
     """
     det = loc.detection
     on_sheet = det.get("method") == "sheet"
@@ -966,13 +1098,12 @@ def _orientation(ink: np.ndarray, reference: ReferenceCharacter, loc: Located) -
         uv = np.argwhere(skel)[:, ::-1] + 0.5
         if len(uv) < 3:
             continue
-        # capped symmetric chamfer of the reference and the writing, both in the ink frame
         a = _sample(_distance_map(skel), ref_pts)
         b = _sample(ref_dt, uv)
         residual[k] = 0.5 * (float(np.minimum(a, register.CHAMFER_CAP_PX).mean())
                              + float(np.minimum(b, register.CHAMFER_CAP_PX).mean()))
     if 0 not in residual:
-        return 0
+        return 0, None
     det["orientation_residual_px"] = {str(90 * k): round(v, 3) for k, v in residual.items()}
     best = min(residual, key=residual.get)
     r0 = residual[0]
@@ -980,20 +1111,10 @@ def _orientation(ink: np.ndarray, reference: ReferenceCharacter, loc: Located) -
         choice = best  # both readings are a quarter turn from the picture: no prior
     else:
         choice = best if residual[best] <= TURN_GAIN * r0 else 0
-    rival = min((v for k, v in residual.items() if k != choice), default=np.inf)
-    if rival * TURN_GAIN < residual[choice]:
-        if on_sheet and det.get("sideways"):
-            raise Refused("the sheet lies sideways in the photo and the writing does not show "
-                          "which way is up: turn the photo upright, or use the printed sheet "
-                          "(its markers fix the orientation)")
-        if not on_sheet and choice % 2 == 0 and loc.work.shape[1] > 1.15 * loc.work.shape[0] \
-                and min(residual.get(1, np.inf), residual.get(3, np.inf)) * TURN_GAIN < r0:
-            raise Refused("the picture is landscape, shows no sheet edge or markers, and the "
-                          "writing does not show which way is up: turn the photo upright, or "
-                          "use the printed sheet (its markers fix the orientation)")
-        det["orientation"] = ("ambiguous: the writing fits about as well turned; the sheet's "
-                              "markers would make it certain")
-    return choice
+    rival = min((k for k in residual if k != choice), key=residual.get, default=None)
+    if rival is None or residual[rival] * TURN_GAIN >= residual[choice]:
+        return choice, None
+    return choice, rival
 
 
 def _distance_map(mask: np.ndarray) -> np.ndarray:
