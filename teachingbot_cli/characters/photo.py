@@ -949,13 +949,10 @@ def extract_photo(image: np.ndarray, reference: ReferenceCharacter, box_mm: floa
         raise Refused("the picture is landscape, shows no sheet edge or markers, and the "
                       "writing does not show which way is up: turn the photo upright, or "
                       "use the printed sheet (its markers fix the orientation)")
-    det["orientation"] = ("ambiguous: the writing fits about as well turned and the readings "
-                          f"differ by {differ:.1f} px; the sheet's markers would make it certain")
-    from dataclasses import replace
-
-    return replace(first, statuses=tuple(
-        segment.StrokeStatus("doubtful", min(st.score, 0.79), ORIENTATION_DOUBT)
-        if st.status == "found" else st for st in first.statuses))
+    det["orientation"] = ("read as photographed: the writing fits about as well turned by "
+                          f"{90 * ((rival - choice) % 4)}° (the readings differ by "
+                          f"{differ:.1f} px); the sheet's markers would make it certain")
+    return first
 
 
 def _copy(loc: Located) -> Located:
@@ -1016,11 +1013,6 @@ def _segment_turned(loc: Located, ink: np.ndarray, k: int, reference: ReferenceC
         zw.char, wps, zw.statuses, np.round(255 * (1.0 - box_cov)).astype(np.uint8), zw.frame,
         zw.binarisation, box_tr, reg, zw.unexplained_px, zw.issues)
     return _finish(w, to_box, det)
-
-
-ORIENTATION_DOUBT = ("the writing looks alike turned by 180° and the photo has no sheet "
-                     "markers, so it may be read upside down: check the figure (--figure), "
-                     "turn the photo upright if needed, or use the printed sheet")
 
 
 def _finish(w: segment.ExtractedWriting, h3: np.ndarray, det: dict) -> segment.ExtractedWriting:
