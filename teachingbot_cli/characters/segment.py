@@ -652,7 +652,8 @@ def segment_coverage(coverage: np.ndarray, reference: ReferenceCharacter,
         statuses.append(StrokeStatus("found", 1.0))
 
     statuses = _judge(statuses, dense_found, registered, cfg)
-    unexplained, issues, near = _unexplained(graph, radius, dense_found, registered, cfg)
+    unexplained, issues, near = _unexplained(graph, radius, dense_found, registered, cfg,
+                                             end_hooks=bridge_px > 0)
     for k in near:
         s = statuses[k]
         if s.status == "found":
@@ -783,7 +784,8 @@ def _judge(statuses: list[StrokeStatus], found: list[np.ndarray | None],
 
 def _unexplained(graph: skeleton.SkeletonGraph, radius: np.ndarray,
                  found: list[np.ndarray | None], registered: list[np.ndarray],
-                 cfg: SegmentationConfig) -> tuple[float, list[str], set[int]]:
+                 cfg: SegmentationConfig, end_hooks: bool = False
+                 ) -> tuple[float, list[str], set[int]]:
     """Skeleton pieces that no found stroke explains (an extra stroke, a wrong path).
 
     Skeleton pixels farther than ``EXPLAINED_PX`` from every found path form pieces. Thinning
@@ -791,6 +793,8 @@ def _unexplained(graph: skeleton.SkeletonGraph, radius: np.ndarray,
     so a piece counts only if it is longer than ``extra_ink_px`` or reaches farther than
     ``max(0.6·extra_ink_px, SPUR_REACH × r)`` from the found strokes, r being the largest
     half-width along the piece (a spur starts in the thick blob of the corner it comes from).
+    With ``end_hooks`` (photos) a piece shorter than ``extra_ink_px`` that starts at a found
+    stroke's end is that stroke's hook or landing blot, not extra writing.
     """
     from scipy.sparse.csgraph import connected_components
 
@@ -804,6 +808,7 @@ def _unexplained(graph: skeleton.SkeletonGraph, radius: np.ndarray,
     if not far.any():
         return 0.0, [], set()
     node_radius = radius[graph.rc[:, 0], graph.rc[:, 1]]
+    ends = np.array([p for f in all_found for p in (f[0], f[-1])])
     idx = np.flatnonzero(far)
     sub = graph.adjacency[idx][:, idx]
     n_comp, labels = connected_components(sub, directed=False)
@@ -817,6 +822,9 @@ def _unexplained(graph: skeleton.SkeletonGraph, radius: np.ndarray,
         reach = float(d[nodes].max())
         reach_limit = max(0.6 * cfg.extra_ink_px, SPUR_REACH * float(node_radius[nodes].max()))
         if length < cfg.extra_ink_px and reach < reach_limit:
+            continue
+        if end_hooks and length < cfg.extra_ink_px and float(skeleton.nearest_distances(
+                graph.uv[nodes], ends).min()) <= EXPLAINED_PX + 2.0:
             continue
         total += length
         centre = graph.uv[nodes].mean(axis=0)

@@ -44,7 +44,7 @@ BORDER_MM = 0.35
 BORDER_GREY = 0.55  # the printed box border: mid grey, lighter than any pen
 GRID_BGR = (175, 175, 250)  # light red: seen by the writer, absent from the ink map (BGR)
 GRIDS = ("none", "tian", "mi")
-QR_SCALE = 1.3
+QR_SCALE = 1.5
 
 
 def marker_mm(box_mm: float) -> float:
@@ -198,7 +198,7 @@ def qr_modules(text: str) -> np.ndarray:
     import cv2
 
     params = cv2.QRCodeEncoder.Params()
-    params.correction_level = cv2.QRCodeEncoder_CORRECT_LEVEL_Q
+    params.correction_level = cv2.QRCodeEncoder_CORRECT_LEVEL_L
     enc = cv2.QRCodeEncoder.create(params) if hasattr(cv2.QRCodeEncoder, "create") \
         else cv2.QRCodeEncoder(params)
     img = enc.encode(text)
@@ -529,18 +529,20 @@ def read_label(grey: np.ndarray, image_to_box: np.ndarray, box_mm: float, size: 
     # the module counts of versions 2–5; decoding there skips the (slower) search
     detector = cv2.QRCodeDetector()
     inner = side * pad / (qs + 2 * pad)
-    for n in (29, 33, 37, 41):
-        q0 = inner + side * (qs * 2 / n) / (qs + 2 * pad)
-        q1 = side - q0
-        pts = np.array([[q0, q0], [q1, q0], [q1, q1], [q0, q1]], np.float32).reshape(4, 1, 2)
-        try:
-            text, _ = detector.decode(crop, pts)[:2]
-        except cv2.error:
-            text = ""
-        if text:
-            label = SheetLabel.decode(text)
-            if label is not None:
-                return label
+    sharp = cv2.addWeighted(crop, 1.8, cv2.GaussianBlur(crop, (0, 0), 2.0), -0.8, 0)
+    for img in (crop, sharp):  # a blurred photo's code often reads once sharpened
+        for n in (29, 33, 37, 41):
+            q0 = inner + side * (qs * 2 / n) / (qs + 2 * pad)
+            q1 = side - q0
+            pts = np.array([[q0, q0], [q1, q0], [q1, q1], [q0, q1]], np.float32).reshape(4, 1, 2)
+            try:
+                text, _ = detector.decode(img, pts)[:2]
+            except cv2.error:
+                text = ""
+            if text:
+                label = SheetLabel.decode(text)
+                if label is not None:
+                    return label
     return decode_label(crop)
 
 

@@ -73,12 +73,13 @@ def test_a_turned_photo_without_markers_is_turned_back(char_source, refs, family
 
 
 def test_a_landscape_close_up_that_cannot_show_up_from_down_is_refused(refs):
-    """An even cross (十 written with equal arms) in a landscape picture filled by paper: no
-    sheet edge, no markers, and it fits 十 as well upright as sideways — refused, in one line,
-    rather than read sideways."""
+    """A cross with equal arms, its bar a little high and its post a little left, in a
+    landscape picture filled by paper: no sheet edge, no markers; it fits 十 about as well
+    upright as turned by 90°, and the two readings put the strokes in different places —
+    refused, in one line, rather than read sideways."""
     img = np.full((600, 900), 238, np.uint8)
-    cv2.line(img, (270, 300), (630, 300), 30, 14)
-    cv2.line(img, (450, 120), (450, 480), 30, 14)
+    cv2.line(img, (270, 250), (630, 250), 30, 14)
+    cv2.line(img, (420, 120), (420, 480), 30, 14)
     with pytest.raises(photo.Refused) as e:
         photo.extract_photo(img, refs["十"], BOX_MM)
     assert "which way is up" in str(e.value) and "\n" not in str(e.value)
