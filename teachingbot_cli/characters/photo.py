@@ -51,7 +51,7 @@ from teachingbot_cli.errors import DataError
 
 FRAMES = ("auto", "markers", "box", "ink")
 WORK_PX = 512  # the box is cleaned at 512² px (2.6 px/mm for a 200 mm box)
-SHEET_PX = 1100  # long side of the rectified sheet searched for a box
+SHEET_PX = 1100  # long side of the rectified sheet searched for a box (3 px/mm on A4)
 FIND_PX = 720  # long side of the copy the sheet is looked for in
 SPECK_MM = 2.0  # ink blobs spanning less than this are dust
 DOT_WIDTHS = 3.0  # ... and so are blobs shorter than 3 pen widths (a pen's dot is longer)
@@ -394,9 +394,8 @@ def find_sheet(grey8: np.ndarray) -> np.ndarray | None:
     import cv2
 
     h, w = grey8.shape
-    f = min(1.0, FIND_PX / max(h, w))
-    small = cv2.resize(grey8, (max(int(w * f), 1), max(int(h * f), 1)),
-                       interpolation=cv2.INTER_AREA) if f < 1 else grey8
+    small = sheet.shrink(grey8, FIND_PX / max(h, w))
+    f = small.shape[1] / w
     sh, sw = small.shape
     blur = cv2.GaussianBlur(small, (0, 0), 2.0)
     t, mask = cv2.threshold(blur, 0, 255, cv2.THRESH_BINARY + cv2.THRESH_OTSU)

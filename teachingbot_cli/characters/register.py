@@ -32,6 +32,7 @@ CHAMFER_CAP_PX = 8.0
 MAX_ANISOTROPY = 1.6
 MAX_ROTATION_DEG = 25.0
 RIDGE = 0.05
+PRUNE_RATIO = 1.5
 
 
 @dataclass(frozen=True)
@@ -151,13 +152,23 @@ def _implausible(m: np.ndarray) -> str:
 
 def register_to_skeleton(reference: Waypoints, skeleton_uv: np.ndarray,
                          reference_box: tuple[float, float, float, float],
-                         writing_box: tuple[float, float, float, float]) -> Registration:
-    """Best of identity- and box-started ICP of the reference waypoints onto the skeleton."""
+                         writing_box: tuple[float, float, float, float],
+                         prune_starts: bool = False) -> Registration:
+    """Best of identity- and box-started ICP of the reference waypoints onto the skeleton.
+
+    With ``prune_starts`` a start whose capped chamfer is more than ``PRUNE_RATIO`` times the
+    other's is not iterated (the photo pipeline: it halves the cost; the simulated study keeps
+    both)."""
     points = reference.concatenated()
     if len(skeleton_uv) < 3:
         return Registration(np.hstack([np.eye(2), np.zeros((2, 1))]), np.inf,
                             "the writing has too little ink to register the reference")
     starts = [np.hstack([np.eye(2), np.zeros((2, 1))]), box_map(reference_box, writing_box)]
+    if prune_starts:
+        score = [chamfer(apply(s, points), skeleton_uv) for s in starts]
+        lo = int(np.argmin(score))
+        if score[1 - lo] > PRUNE_RATIO * score[lo]:
+            starts = [starts[lo]]
     fits = [icp(points, skeleton_uv, s) for s in starts]
     return min(fits, key=lambda r: (bool(r.implausible), r.residual_px))
 

@@ -619,7 +619,8 @@ def segment_coverage(coverage: np.ndarray, reference: ReferenceCharacter,
 
     ref_box = reference.ink_bbox()
     ref_wp = reference.waypoints
-    reg = register.register_to_skeleton(ref_wp, graph.uv, ref_box, ink_bbox(ink))
+    reg = register.register_to_skeleton(ref_wp, graph.uv, ref_box, ink_bbox(ink),
+                                        prune_starts=bridge_px > 0)
     registered = [register.apply(reg.matrix, s) for s in ref_wp]
     if graph.n:
         registered = [register.shift_stroke(s, graph.uv, 2.0 * cfg.tolerance_px,
