@@ -177,3 +177,19 @@ def test_extract_unknown_character_and_bad_frame(tb, tmp_path, refs):
     assert_one_line_error(tb("characters", "extract", path, "--char", "犬"), "犬")
     assert_usage_error(tb("characters", "extract", path, "--char", "木", "--frame", "page"),
                        "--frame")
+
+
+@pytest.mark.parametrize("frame", ["auto", "markers"])
+def test_extract_refuses_a_photo_declaring_too_many_pixels_before_decoding(tb, tmp_path,
+                                                                           monkeypatch, frame):
+    from tests.characters.test_image_bounds import png_declaring
+
+    path = tmp_path / "bomb.png"
+    path.write_bytes(png_declaring(30000, 30000))
+
+    def refuse(*_a, **_k):
+        raise AssertionError("the image was decoded although its header is out of bounds")
+
+    monkeypatch.setattr(cv2, "imdecode", refuse)
+    assert_one_line_error(tb("characters", "extract", str(path), "--char", "木", "--frame",
+                             frame), "bomb.png", "30000 × 30000", "megapixels")

@@ -161,3 +161,29 @@ def test_camera_capture_is_offered_for_people(quick_protocol, tmp_path):
     assert isinstance(parts.source, CameraSource) and parts.source.device == 2
     with pytest.raises(TBError, match="camera is a number"):
         human_parts(person, quick_protocol, "camera:front", "sim")
+
+
+def test_unreadable_images_in_a_labelled_folder_count_against_max_retries(tmp_path,
+                                                                          quick_protocol, frames):
+    """A corrupt file and one whose header declares 30000 × 30000 pixels (refused before it
+    is decoded) are set aside and asked for again; one more than ``max_retries`` stops."""
+    from tests.characters.test_image_bounds import png_declaring
+
+    capture = quick_protocol.capture
+    assert capture.max_retries == 2
+    (tmp_path / "a.png").write_bytes(b"\x89PNG\r\n\x1a\nbroken")
+    (tmp_path / "b.png").write_bytes(png_declaring(30000, 30000))
+    _drop(tmp_path, "c.jpg", frames["right"])
+    said: list[str] = []
+    src = WatchedFolder(tmp_path, capture, lambda c: 2, sleep=lambda s: None,
+                        announce=said.append, matcher=LabelMatcher("P1-1", BOX_MM))
+    src._seen.clear()
+    got = src.write(_request("十/pretest/1"))
+    assert got.notes["image_file"].endswith("c.jpg")
+    assert any("a.png" in m and "again" in m for m in said), said
+    assert any("b.png" in m and "megapixels" in m for m in said), said
+    for i in range(capture.max_retries + 1):
+        (tmp_path / f"bad{i}.png").write_bytes(b"not an image")
+    with pytest.raises(TBError) as e:
+        src.write(_request("十/pretest/2"))
+    assert "bad0.png" in str(e.value) and "max_retries" in str(e.value)
