@@ -4,7 +4,9 @@ Per photo: the time ``characters.photo.extract_photo`` takes on the decoded pict
 and p90 per family; the goal is ≤ 100 ms), and how it did against the truth: per family, with
 and without markers, the share of drawn strokes found, the right way round and within 3 % of
 the box (DTW per step), for the development seeds and for a held-out seed set, plus the
-judgement cases (blank → no_ink, missing reported, extra reported, false extra). Also the wall
+judgement cases (blank → no_ink, missing reported, extra reported, false extra) and the
+conditions (turned photos turned back or refused; grid or ruled paper, small writing, dry
+pen). Also the wall
 time of one ``tb characters extract`` call on a photo, start-up included (goal ≤ 0.5 s), next
 to ``tb --version`` (the interpreter and the CLI alone), as medians of repeated calls.
 
@@ -15,6 +17,7 @@ photo at a time.
 from __future__ import annotations
 
 import os
+import resource
 import subprocess
 import sys
 import tempfile
@@ -35,14 +38,21 @@ def _one(spec):
     src = open_source()
     case = photoset.make_case(spec, src.get(spec.char))
     ref = load_reference(spec.char, src)
-    t0 = time.perf_counter()
+    t0, c0 = time.perf_counter(), time.process_time()
     try:
         w = extract_photo(case.image, ref, BOX_MM)
     except DataError as e:
         w = e
     ms = (time.perf_counter() - t0) * 1e3
+    cpu_ms = (time.process_time() - c0) * 1e3
     out = photoset.score(case, w)
+    pen = case.params.get("pen", {})
+    out["conditions"] = {"turn_deg": case.params.get("turn_deg", 0),
+                         "sheet": case.params.get("sheet", "plain"),
+                         "small": bool(case.params.get("small")),
+                         "dry": float(pen.get("dry", 0.0)) > 0, "pen": pen.get("kind")}
     out["ms"] = ms
+    out["cpu_ms"] = cpu_ms
     out["megapixels"] = case.image.shape[0] * case.image.shape[1] / 1e6
     return out
 
@@ -68,23 +78,71 @@ def _single_thread() -> None:
 
 
 def _timing(scores: list[dict]) -> dict:
+    """Wall and CPU time of the extraction (median, p90) per family and over all photos. The
+    workers run single-threaded, so on a shared machine the CPU time is the figure an idle
+    machine would show; the wall time includes waiting for a core."""
+    def stats(rows):
+        out = {}
+        for key in ("ms", "cpu_ms"):
+            v = [s[key] for s in rows]
+            name = "" if key == "ms" else "cpu_"
+            out[f"{name}median_ms"] = round(float(np.median(v)), 1)
+            out[f"{name}p90_ms"] = round(float(np.percentile(v, 90)), 1)
+        out["photos"] = len(rows)
+        return out
+
     out = {}
     for fam in ("scan", "photo", "hard"):
-        ms = [s["ms"] for s in scores if s["family"] == fam]
-        if ms:
-            out[fam] = {"median_ms": round(float(np.median(ms)), 1),
-                        "p90_ms": round(float(np.percentile(ms, 90)), 1), "photos": len(ms),
-                        "megapixels_median": round(float(np.median(
-                            [s["megapixels"] for s in scores if s["family"] == fam])), 2)}
-    ms = [s["ms"] for s in scores]
-    out["all"] = {"median_ms": round(float(np.median(ms)), 1),
-                  "p90_ms": round(float(np.percentile(ms, 90)), 1), "photos": len(ms)}
+        rows = [s for s in scores if s["family"] == fam]
+        if rows:
+            out[fam] = {**stats(rows), "megapixels_median": round(float(np.median(
+                [s["megapixels"] for s in rows])), 2)}
+    out["all"] = stats(scores)
+    return out
+
+
+def _printed_lines(sheet: str) -> bool:
+    """A 田/米 grid (printed sheet or grid paper), ruled or squared paper."""
+    return sheet in ("lined", "squared") or sheet.startswith("grid") or (
+        sheet.startswith("markers") and not sheet.endswith("none"))
+
+
+def conditions(scores: list[dict]) -> dict:
+    """The judgement conditions across the families, with and without markers: turned photos
+    (turned back: every stroke passed; refused; neither), and the strokes passed on printed
+    grid or ruled paper, small writing and dry pen against the rest, with the share of those
+    normal writings reported as having extra ink."""
+    out: dict = {}
+    for mk in (False, True):
+        rows = [s for s in scores if s["markers"] == mk and s["kind"] == "normal"]
+        turned = [s for s in rows if s["conditions"]["turn_deg"]]
+        back = sum(s["status"] != "refused" and all(st["passed"] for st in s["strokes"])
+                   for s in turned)
+        refused = sum(s["status"] == "refused" for s in turned)
+        groups = {
+            "grid_or_ruled": [s for s in rows if _printed_lines(s["conditions"]["sheet"])],
+            "small": [s for s in rows if s["conditions"]["small"]],
+            "dry_pen": [s for s in rows if s["conditions"]["dry"]],
+            "upright": [s for s in rows if not s["conditions"]["turn_deg"]],
+        }
+        table = {"turned": {"writings": len(turned), "turned_back": back, "refused": refused,
+                            "neither": len(turned) - back - refused}}
+        for name, group in groups.items():
+            strokes = [st for s in group for st in s["strokes"]]
+            table[name] = {
+                "writings": len(group),
+                "strokes_passed": round(sum(st["passed"] for st in strokes) / len(strokes), 4)
+                if strokes else None,
+                "false_extra": f"{sum(bool(s.get('extra_reported')) for s in group)}/{len(group)}"}
+        table["sheets"] = sorted({s["conditions"]["sheet"] for s in rows})
+        out["markers" if mk else "plain"] = table
     return out
 
 
 def cli_wall(repeats: int = 5) -> dict:
     """Median wall time of ``tb characters extract`` on a generated photo, and of
-    ``tb --version``, each a fresh process."""
+    ``tb --version``, each a fresh process, with its CPU time (user + system: what an idle
+    machine's wall time would be, near enough, for a single-threaded call)."""
     from teachingbot_cli.characters.photoset import CaseSpec, make_case
     from teachingbot_cli.characters.source import open_source
 
@@ -99,12 +157,16 @@ def cli_wall(repeats: int = 5) -> dict:
         out = {}
         for name, cmd in runs.items():
             subprocess.run(cmd, capture_output=True, check=True)  # warm the file cache
-            walls = []
+            walls, cpus = [], []
             for _ in range(repeats):
+                r0 = resource.getrusage(resource.RUSAGE_CHILDREN)
                 t0 = time.perf_counter()
                 subprocess.run(cmd, capture_output=True, check=True)
                 walls.append(time.perf_counter() - t0)
+                r1 = resource.getrusage(resource.RUSAGE_CHILDREN)
+                cpus.append(r1.ru_utime - r0.ru_utime + r1.ru_stime - r0.ru_stime)
             out[f"{name}_wall_s_median"] = round(float(np.median(walls)), 3)
+            out[f"{name}_cpu_s_median"] = round(float(np.median(cpus)), 3)
     out["photo_megapixels"] = round(case.image.shape[0] * case.image.shape[1] / 1e6, 2)
     return out
 
@@ -122,5 +184,7 @@ def run(quick: bool) -> dict:
         "extract_ms": _timing(dev_scores + held_scores),
         "development": photoset.summarise(dev_scores),
         "held_out": photoset.summarise(held_scores),
+        "conditions": {"development": conditions(dev_scores),
+                       "held_out": conditions(held_scores)},
         "cli": cli_wall(3 if quick else 5),
     }
