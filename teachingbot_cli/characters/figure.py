@@ -181,8 +181,11 @@ def photo_figure(image: np.ndarray, ref: ReferenceCharacter, writing,
     ax.set_yticks([])
     how = det.get("method", writing.frame)
     extra = f", turned back {det['turned_deg']}°" if det.get("turned_deg") else ""
-    label = f", label {det['label'].split('|')[2]}" if det.get("label") else ""
-    ax.set_title(f"photo: {how}{label}{extra}", fontsize=9)
+    font = title_font(ref.char, ref.data)
+    key = f", label {det['label'].split('|')[2]}" if det.get("label") else ""
+    if not font:  # the key names the character: its code point then
+        key = key.replace(ref.char, f"U+{ord(ref.char):04X}")
+    ax.set_title(f"photo: {how}{key}{extra}", fontsize=9, **font)
     bx.imshow(writing.normalised_image, cmap="gray", vmin=0, vmax=255, extent=(0, s, s, 0))
     if not writing.no_ink:
         for wp in ref.waypoints:
@@ -193,12 +196,8 @@ def photo_figure(image: np.ndarray, ref: ReferenceCharacter, writing,
     bx.set_ylim(s, 0)
     bx.set_aspect("equal")
     marks = " ".join(f"{i + 1}:{st.status}" for i, st in enumerate(writing.statuses))
-    bx.set_title(f"{label_text(ref.char)}: {writing.status} ({writing.frame} frame)\n{marks}",
-                 fontsize=8)
+    bx.set_title(f"{label(ref.char, font)}: {writing.status} ({writing.frame} frame)\n{marks}",
+                 fontsize=8, **font)
     fig.tight_layout()
     fig.savefig(path, dpi=110)
     plt.close(fig)
-
-
-def label_text(char: str) -> str:
-    return label(char)
