@@ -7,6 +7,11 @@ of ``run_sweep`` (sessions, their analyses and the sweep's outputs; the Dask fig
 starting and stopping the cluster) and sessions per minute; ``dask_over_local`` is the ratio of
 the wall times (goal: within 10 %, i.e. ≤ 1.10). The order of the two runs alternates between
 repeats, and the best of each is kept.
+
+Beside them, the same sweep sent to a two-worker cluster that is already running (started
+before the clock, as a lab's cluster would be, reached by its ``tcp://`` address):
+``dask_running2_s`` and ``dask_running_over_local`` — the executor's throughput without the
+cluster's start and stop, which a sweep of eight short sessions does not amortise.
 """
 
 from __future__ import annotations
@@ -55,6 +60,28 @@ def _timed(sweep, out: Path, **how) -> float:
     return time.perf_counter() - t0
 
 
+def _on_a_running_cluster(sweep, root: Path, repeats: int) -> list[float]:
+    """Wall times of the sweep on a two-worker local cluster started beforehand."""
+    import os
+
+    import distributed
+
+    from teachingbot_cli.study.runner import THREAD_ENV
+
+    env = {k: "1" for k in THREAD_ENV}
+    if os.environ.get("TB_CHARACTER_DATA"):
+        env["TB_CHARACTER_DATA"] = os.environ["TB_CHARACTER_DATA"]
+    times = []
+    with distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=True,
+                                  dashboard_address=None, worker_dashboard_address=None,
+                                  env=env, silence_logs=40) as cluster:
+        for i in range(repeats):
+            out = root / f"running-{i}"
+            times.append(round(_timed(sweep, out, scheduler=cluster.scheduler_address), 2))
+            shutil.rmtree(out)
+    return times
+
+
 def run(quick: bool) -> dict[str, Any]:
     try:
         import distributed  # noqa: F401
@@ -76,6 +103,7 @@ def run(quick: bool) -> dict[str, Any]:
                 out = root / f"{name}-{i}"
                 (local if name == "local" else dask).append(round(_timed(sweep, out, **how), 2))
                 shutil.rmtree(out)
+        running = _on_a_running_cluster(sweep, root, repeats)
     best_local, best_dask = min(local), min(dask)
     return {
         "sessions": sessions,
@@ -86,5 +114,8 @@ def run(quick: bool) -> dict[str, Any]:
         "jobs2_sessions_per_min": round(60 * sessions / best_local, 2),
         "dask_local2_sessions_per_min": round(60 * sessions / best_dask, 2),
         "dask_over_local": round(best_dask / best_local, 3),
+        "dask_running2_s": min(running),
+        "dask_running2_runs_s": running,
+        "dask_running_over_local": round(min(running) / best_local, 3),
         "goal_ratio": GOAL_RATIO,
     }
