@@ -416,12 +416,12 @@ def _json_row(r: dict[str, Any]) -> dict[str, Any]:
 # ---------------------------------------------------------------------------------------------
 # Documents: Markdown with the sweep's numbers filled in
 
-_PLACEHOLDER = re.compile(r"\{\{\s*(.+?)\s*\}\}")
+_TAG = re.compile(r"\{\{\s*(.+?)\s*\}\}")
 
 
 def render_document(text: str, sweep, summary: list[dict[str, Any]], blocks: dict[str, str],
                     where: str = "template") -> str:
-    """Fill a Markdown template's placeholders from the summary:
+    """Fill a Markdown template's tags from the summary:
 
     - ``{{ value VARIANT TERM METRIC FIELD [FORMAT] }}`` — one number; TERM is a method or
       ``A-B`` (a contrast, either way round: B-A flips the signs), FIELD a summary column (mean, sd, ci_low, p, d_z, …), FORMAT a
@@ -433,7 +433,7 @@ def render_document(text: str, sweep, summary: list[dict[str, Any]], blocks: dic
     - ``{{ paper METHOD METRIC }}`` — the paper's Table III value (``analysis.paper``);
     - ``{{ block NAME }}`` — text the caller computed (e.g. a model's steady state).
 
-    An unknown variant, term or field is a one-line error naming the template and placeholder.
+    An unknown variant, term or field is a one-line error naming the template and the tag.
     """
     by = {(r["variant"], r["term"].replace(" − ", "-"), r["metric"]): r for r in summary}
     methods = list(dict.fromkeys(r["term"] for r in summary if r["kind"] == "method"))
@@ -525,7 +525,7 @@ def render_document(text: str, sweep, summary: list[dict[str, Any]], blocks: dic
                 raise DataError(f"{where}: {{{{ {ph} }}}}: no block {args[0]!r} (blocks: "
                                 f"{', '.join(sorted(blocks)) or 'none'})")
             return blocks[args[0]]
-        raise DataError(f"{where}: {{{{ {ph} }}}}: unknown placeholder (value, pm, table3, "
+        raise DataError(f"{where}: {{{{ {ph} }}}}: unknown tag (value, pm, table3, "
                         "tests, compare, paper, block)")
 
-    return _PLACEHOLDER.sub(sub, text)
+    return _TAG.sub(sub, text)

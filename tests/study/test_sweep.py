@@ -256,7 +256,7 @@ def test_the_consistency_spec_is_valid(tb):
 
 
 def test_the_consistency_template_fills_from_its_sweep():
-    """Every placeholder of docs/consistency.md.in names a variant, term and field the
+    """Every tag of docs/consistency.md.in names a variant, term and field the
     consistency sweep produces (checked on a summary of that shape, without running it)."""
     import itertools
 
