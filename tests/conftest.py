@@ -14,6 +14,18 @@ ROOT = Path(__file__).resolve().parents[1]
 FIXTURE_DATA = ROOT / "tests" / "data" / "hanzi-writer-data-2.0.1"
 
 
+def one_stroke_protocol(path: Path, name: str, description: str, study: str = "") -> Path:
+    """Write to ``path`` a protocol extending ``quick.toml`` with the three one-stroke
+    characters (一 乙 丨); ``study`` holds the lines of its ``[study]`` table, if any."""
+    text = (f'extends = "{(ROOT / "protocols" / "quick.toml").as_posix()}"\n\n'
+            f'[protocol]\nname = "{name}"\ndescription = "{description}"\n\n'
+            '[characters]\nset = ["一", "乙", "丨"]\n')
+    if study:
+        text += f"\n[study]\n{study}"
+    path.write_text(text, encoding="utf-8")
+    return path
+
+
 @pytest.fixture(scope="session")
 def char_source():
     """The study characters' JSON files, copied unmodified from hanzi-writer-data 2.0.1."""
@@ -78,3 +90,16 @@ def assert_usage_error(res: CliResult, *needles: str) -> None:
     assert "Usage:" in text and "internal error" not in text and "Traceback" not in text, text
     for n in needles:
         assert n in text, text
+
+
+def fail_mkdir_under(monkeypatch, folder: Path, code: int) -> None:
+    """Make ``os.mkdir`` fail with errno ``code`` for ``folder`` and anything below it (a
+    read-only or forbidden output folder), through ``monkeypatch``."""
+    real_mkdir = os.mkdir
+
+    def mkdir(path, *args, **kwargs):
+        if str(path).startswith(str(folder)):
+            raise OSError(code, os.strerror(code), str(path))
+        return real_mkdir(path, *args, **kwargs)
+
+    monkeypatch.setattr(os, "mkdir", mkdir)

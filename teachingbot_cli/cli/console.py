@@ -18,6 +18,15 @@ def print_json(doc: Any) -> None:
     sys.stdout.flush()
 
 
+def progress_bars(label_width: int):
+    """The progress display of long commands, on stderr: label, bar, done/total, elapsed."""
+    from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
+
+    return Progress(TextColumn(f"{{task.description:<{label_width}}}"), BarColumn(),
+                    MofNCompleteColumn(), TimeElapsedColumn(), console=err_console,
+                    transient=True)
+
+
 def _default(o: Any) -> Any:
     import numpy as np
 

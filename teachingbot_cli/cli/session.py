@@ -7,7 +7,7 @@ from typing import Annotated, Any
 
 import typer
 
-from teachingbot_cli.cli.console import console, err_console, print_json
+from teachingbot_cli.cli.console import console, err_console, print_json, progress_bars
 
 
 def _participant_paths(participant: list[Path] | None, participants: Path | None) -> list[Path]:
@@ -176,14 +176,6 @@ def register(root: typer.Typer) -> None:
         import contextlib
         import time
 
-        from rich.progress import (
-            BarColumn,
-            MofNCompleteColumn,
-            Progress,
-            TextColumn,
-            TimeElapsedColumn,
-        )
-
         from teachingbot_cli.simulation import FACTORY, robot_factory
         from teachingbot_cli.study.executors import check_scheduler
         from teachingbot_cli.study.protocol import load_protocol
@@ -201,8 +193,7 @@ def register(root: typer.Typer) -> None:
             live_view = open_live(live_host, live_port, live_rate, jobs, _say)
         t0 = time.monotonic()
         with live_view or contextlib.nullcontext(), \
-                Progress(TextColumn("{task.description:<28}"), BarColumn(), MofNCompleteColumn(),
-                         TimeElapsedColumn(), console=err_console, transient=True) as progress:
+                progress_bars(28) as progress:
             view = _ProgressView(progress)
             results = run_study(jobs_list, jobs, view, observer=live_view,
                                 scheduler=scheduler)

@@ -8,7 +8,7 @@ from typing import Annotated, Any
 
 import typer
 
-from teachingbot_cli.cli.console import console, err_console, print_json
+from teachingbot_cli.cli.console import console, err_console, print_json, progress_bars
 
 
 class _SweepProgress:
@@ -101,14 +101,6 @@ def register(root: typer.Typer) -> None:
         summary.csv, figures, report.html and sweep.json to OUT."""
         import time
 
-        from rich.progress import (
-            BarColumn,
-            MofNCompleteColumn,
-            Progress,
-            TextColumn,
-            TimeElapsedColumn,
-        )
-
         from teachingbot_cli.errors import TBError
         from teachingbot_cli.simulation import FACTORY, check_participant
         from teachingbot_cli.study.executors import check_scheduler
@@ -140,8 +132,7 @@ def register(root: typer.Typer) -> None:
             blocks["steady_gain"] = _steady_gain(None)
             blocks["steady_gain_passive_0.1"] = _steady_gain(0.1)
         t0 = time.monotonic()
-        with Progress(TextColumn("{task.description:<34}"), BarColumn(), MofNCompleteColumn(),
-                      TimeElapsedColumn(), console=err_console, transient=True) as progress:
+        with progress_bars(34) as progress:
             view = _SweepProgress(progress)
             doc = run_sweep(sweep, out, factory=FACTORY, check=check_participant, jobs=jobs,
                             scheduler=scheduler, progress=view, blocks=blocks)

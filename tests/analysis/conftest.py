@@ -9,31 +9,10 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from tests.conftest import FIXTURE_DATA, one_stroke_protocol
+
 ROOT = Path(__file__).resolve().parents[2]
-FIXTURE_DATA = ROOT / "tests" / "data" / "hanzi-writer-data-2.0.1"
 PARTICIPANTS = ("P0-1", "P2-3")
-
-TINY = f"""extends = "{(ROOT / 'protocols' / 'quick.toml').as_posix()}"
-
-[protocol]
-name = "tiny"
-description = "Test study: three one-stroke characters, L = 2, M = 1."
-
-[characters]
-set = ["一", "乙", "丨"]
-
-[study]
-repetitions = 2
-iterations = 1
-"""
-
-
-def tiny_protocol_file(folder: Path, text: str = TINY) -> Path:
-    folder.mkdir(parents=True, exist_ok=True)
-    path = folder / "tiny.toml"
-    path.write_text(text, encoding="utf-8")
-    return path
-
 
 @pytest.fixture(scope="session")
 def tiny_study(tmp_path_factory) -> Path:
@@ -43,7 +22,8 @@ def tiny_study(tmp_path_factory) -> Path:
     from teachingbot_cli.study.runner import plan_jobs, run_study
 
     base = tmp_path_factory.mktemp("tiny")
-    proto = tiny_protocol_file(base)
+    proto = one_stroke_protocol(base / "tiny.toml", "tiny", "Test study: three one-stroke "
+                                "characters, L = 2, M = 1.", "repetitions = 2\niterations = 1\n")
     out = base / "runs"
     with pytest.MonkeyPatch.context() as mp:
         mp.setenv("TB_CHARACTER_DATA", str(FIXTURE_DATA))  # inherited by the workers

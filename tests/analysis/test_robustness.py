@@ -10,7 +10,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from tests.conftest import assert_one_line_error, assert_usage_error
+from tests.conftest import assert_one_line_error, assert_usage_error, fail_mkdir_under
 
 
 def manifest(session: Path) -> dict:
@@ -252,15 +252,8 @@ def test_file_system_errors_of_the_outputs_name_the_path(tb, tiny_study, tmp_pat
     import pandas as pd
 
     out = tmp_path / "analysis"
-    real_mkdir = os.mkdir
-
-    def mkdir(path, *args, **kwargs):
-        if str(path).startswith(str(out)):
-            raise PermissionError(errno.EACCES, os.strerror(errno.EACCES), str(path))
-        return real_mkdir(path, *args, **kwargs)
-
     with monkeypatch.context() as m:
-        m.setattr(os, "mkdir", mkdir)
+        fail_mkdir_under(m, out, errno.EACCES)
         assert_one_line_error(tb("analyze", str(tiny_study), "--out", str(out),
                                  "--no-figures"), str(out), "permission denied")
 

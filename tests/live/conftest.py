@@ -16,34 +16,21 @@ from pathlib import Path
 
 import pytest
 
-from tests.conftest import FIXTURE_DATA
+from tests.conftest import FIXTURE_DATA, one_stroke_protocol
 
 ROOT = Path(__file__).resolve().parents[2]
 
 pytest.importorskip("foxglove", reason="the live view needs foxglove-sdk (installed by .[dev])")
 pytest.importorskip("websockets", reason="the test client needs websockets (installed by .[dev])")
 
-MINI = """extends = "{quick}"
-
-[protocol]
-name = "mini"
-description = "Live-view tests: three one-stroke characters, L = 2, M = 1."
-
-[characters]
-set = ["一", "乙", "丨"]
-
-[study]
-iterations = 1
-"""
 PARTICIPANT = ROOT / "participants" / "P2-1.toml"
 
 
 @pytest.fixture(scope="session")
 def mini_protocol_path(tmp_path_factory) -> Path:
-    p = tmp_path_factory.mktemp("protocols") / "mini.toml"
-    p.write_text(MINI.format(quick=(ROOT / "protocols" / "quick.toml").as_posix()),
-                 encoding="utf-8")
-    return p
+    return one_stroke_protocol(tmp_path_factory.mktemp("protocols") / "mini.toml", "mini",
+                               "Live-view tests: three one-stroke characters, L = 2, M = 1.",
+                               "iterations = 1\n")
 
 
 class TB:

@@ -6,25 +6,15 @@ from pathlib import Path
 
 import pytest
 
+from tests.conftest import one_stroke_protocol
+
 ROOT = Path(__file__).resolve().parents[2]
-
-TINY = """extends = "{quick}"
-
-[protocol]
-name = "tiny"
-description = "Session tests: three one-stroke characters, L = 2, M = 2."
-
-[characters]
-set = ["一", "乙", "丨"]
-"""
 
 
 @pytest.fixture(scope="session")
 def tiny_protocol_path(tmp_path_factory) -> Path:
-    d = tmp_path_factory.mktemp("protocols")
-    p = d / "tiny.toml"
-    p.write_text(TINY.format(quick=(ROOT / "protocols" / "quick.toml").as_posix()), encoding="utf-8")
-    return p
+    return one_stroke_protocol(tmp_path_factory.mktemp("protocols") / "tiny.toml", "tiny",
+                               "Session tests: three one-stroke characters, L = 2, M = 2.")
 
 
 @pytest.fixture(scope="session")

@@ -15,7 +15,7 @@ import os
 import pytest
 
 from teachingbot_cli.record import writer as writer_mod
-from tests.conftest import assert_one_line_error
+from tests.conftest import assert_one_line_error, fail_mkdir_under
 
 
 def _run(tb, protocol, out, participant, *extra):
@@ -55,14 +55,7 @@ def _fail_writing(monkeypatch, code: int, from_file: int, budget: int = 0):
 
 def test_read_only_output_folder(tb, tmp_path, tiny_protocol_path, participants_dir, monkeypatch):
     out = tmp_path / "ro"
-    real_mkdir = os.mkdir
-
-    def mkdir(path, *args, **kwargs):
-        if str(path).startswith(str(out)):
-            raise OSError(errno.EROFS, os.strerror(errno.EROFS), str(path))
-        return real_mkdir(path, *args, **kwargs)
-
-    monkeypatch.setattr(os, "mkdir", mkdir)
+    fail_mkdir_under(monkeypatch, out, errno.EROFS)
     res = _run(tb, tiny_protocol_path, out, participants_dir / "P0-1.toml")
     assert_one_line_error(res, str(out), "read-only", "writable")
     assert res.exit_code == 5
