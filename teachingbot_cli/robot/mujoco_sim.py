@@ -496,8 +496,9 @@ class MujocoRobot:
         ``hand`` (``CompiledHand.compiled_force()``: address, data) the hand's function runs
         first and writes ``hand_force``. ``step.run(k, k_end, r_last, hand_force) -> (k, code)``
         makes ticks k, k+1, … in one call (``_controlled_run``), for a loop with nothing to do in
-        Python per tick; its RobotFault names the tick that diverged (``tick``). ``None`` when this configuration observes its state in Python (Coulomb
-        contact, Pinocchio's model quantities)."""
+        Python per tick; its RobotFault names the tick that diverged (``tick``). ``None`` when
+        this configuration observes its state in Python (Coulomb contact, Pinocchio's model
+        quantities)."""
         if not self._observes_in_kernel:
             return None
         table = np.zeros(3, dtype=np.int64)
