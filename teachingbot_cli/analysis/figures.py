@@ -30,12 +30,12 @@ from typing import Any
 import numpy as np
 
 from teachingbot_cli.analysis import paper
+from teachingbot_cli.characters.glyphs import glyph_family
+from teachingbot_cli.characters.glyphs import installed_cjk_font as _cjk_font
 
 METHOD_COLOURS = {"TeachingBot": "#c0392b", "FC": "#2e86c1", "RGW": "#27ae60",
                   "VIC": "#8e44ad"}
 _FALLBACK = ("#7f8c8d", "#d35400", "#16a085", "#2c3e50")
-CJK_FONTS = ("Noto Sans CJK SC", "Noto Serif CJK SC", "AR PL UKai CN", "AR PL KaitiM GB",
-             "LXGW WenKai", "WenQuanYi Zen Hei", "SimHei", "Source Han Sans SC")
 ADAPTATION_ITERATIONS = (1, 3, 6, 9)
 
 
@@ -53,13 +53,6 @@ def colour(method: str, methods: Sequence[str]) -> str:
         return METHOD_COLOURS[method]
     others = [m for m in methods if m not in METHOD_COLOURS]
     return _FALLBACK[others.index(method) % len(_FALLBACK)] if method in others else "#555555"
-
-
-def _cjk_font() -> str | None:
-    from matplotlib import font_manager
-
-    names = {f.name for f in font_manager.fontManager.ttflist}
-    return next((f for f in CJK_FONTS if f in names), None)
 
 
 _DRAWABLE: set[str] = set()  # characters the text fonts set up by _style can draw
@@ -81,8 +74,6 @@ def char_slug(char: str) -> str:
 def _style(plt, chars: str = "") -> None:
     """The figures' look; text in DejaVu Sans, with the characters ``chars`` drawn from the
     character data's outlines (or an installed CJK font when the data is not at hand)."""
-    from teachingbot_cli.characters.glyphs import glyph_family
-
     plt.rcParams.update({"font.size": 9, "axes.spines.top": False, "axes.spines.right": False,
                          "savefig.dpi": 130, "figure.dpi": 100, "font.family": ["sans-serif"]})
     family = glyph_family(chars) if chars else None

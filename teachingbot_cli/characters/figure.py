@@ -9,29 +9,18 @@ missing-glyph boxes.
 from __future__ import annotations
 
 import os
-from functools import cache
 
 import numpy as np
 
+from teachingbot_cli.characters.glyphs import glyph_family
+from teachingbot_cli.characters.glyphs import installed_cjk_font as _cjk_font
 from teachingbot_cli.characters.reference import ReferenceCharacter
-
-_CJK_NAMES = ("CJK", "WenKai", "AR PL", "Hei", "Song", "Ming", "Noto Sans SC", "WenQuanYi")
-
-
-@cache
-def _cjk_font() -> str | None:
-    from matplotlib import font_manager
-
-    return next((f.name for f in font_manager.fontManager.ttflist
-                 if any(n in f.name for n in _CJK_NAMES)), None)
 
 
 def title_font(char: str, data=None) -> dict:
     """Text properties under which a title can draw ``char`` (``fontfamily``: the text font,
     then the glyph made from the outlines of ``data`` (its ``CharacterData``; read from the
     default source when None) or a CJK font), or {} when nothing can."""
-    from teachingbot_cli.characters.glyphs import glyph_family
-
     outlines = {char: data.strokes} if data is not None else None
     family = glyph_family(char, outlines=outlines) or _cjk_font()
     return {"fontfamily": ["DejaVu Sans", family]} if family else {}

@@ -77,6 +77,19 @@ def build_font(characters: dict[str, Iterable[str]], path: str | os.PathLike[str
     return path
 
 
+CJK_FONTS = ("Noto Sans CJK SC", "Noto Serif CJK SC", "AR PL UKai CN", "AR PL KaitiM GB",
+             "LXGW WenKai", "WenQuanYi Zen Hei", "SimHei", "Source Han Sans SC")
+"""Installed fonts that draw Chinese characters, used when the character data is not at hand."""
+
+
+def installed_cjk_font() -> str | None:
+    """The first of :data:`CJK_FONTS` matplotlib knows on this machine, or None."""
+    from matplotlib import font_manager
+
+    names = {f.name for f in font_manager.fontManager.ttflist}
+    return next((f for f in CJK_FONTS if f in names), None)
+
+
 _REGISTERED: dict[str, str] = {}  # digest of the glyph set → its family name
 
 
