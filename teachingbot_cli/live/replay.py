@@ -31,6 +31,7 @@ from teachingbot_cli.live.server import json_bytes
 from teachingbot_cli.live.stream import DEFAULT_RATE_HZ, PEN_HZ, decimation
 from teachingbot_cli.record import samples as sample_codec
 from teachingbot_cli.record import schemas, topics
+from teachingbot_cli.record.manifest import entry_path
 
 Item = tuple[int, int, str, str, bytes]  #: (log time, order, topic, schema name, payload)
 
@@ -74,8 +75,11 @@ class Replay:
 
         seen: dict[str, str] = {}
         for w in self.entries:
+            path = entry_path(self.folder, w)
+            if path is None:  # outside the session folder: never read (check_files says so)
+                continue
             try:
-                with open(self.folder / w.file, "rb") as f:
+                with open(path, "rb") as f:
                     summary = make_reader(f).get_summary()
             except Exception:  # a damaged file: its channels open when it plays
                 continue
@@ -117,7 +121,9 @@ class Replay:
         for w in self.entries:
             if stop.is_set():
                 break
-            path = self.folder / w.file
+            path = entry_path(self.folder, w)
+            if path is None:  # reported by check_files among the problems
+                continue
             try:
                 data = read_writing(path)
             except DataError as e:
