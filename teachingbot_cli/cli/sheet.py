@@ -27,7 +27,7 @@ def register(root: typer.Typer) -> None:
             help="the study's participant folder: gives the block order (default: the "
             "participant file's folder)")] = None,
         slot: Annotated[int | None, typer.Option(
-            min=0, help="counterbalancing slot (default: the place among --participants)")] = None,
+            min=0, help="counterbalancing slot (default: the one the participant file records)")] = None,
         paper: Annotated[str, typer.Option(help="a4 or letter")] = "a4",
         grid: Annotated[str, typer.Option(help="guide lines in the box: none, tian (田) or mi "
                                           "(米)")] = "none",
@@ -48,15 +48,15 @@ def register(root: typer.Typer) -> None:
             resolve_participant,
             session_writings,
             sheet_pages,
-            slot_of,
         )
 
         proto = load_protocol(protocol)
-        folder = participants
-        pid, path = resolve_participant(participant, folder or PARTICIPANTS_DIR)
-        if folder is None:
-            folder = path.parent if path is not None else None
-        the_slot = slot if slot is not None else slot_of(pid, folder)
+        pid, _path, enrolled = resolve_participant(participant, participants or PARTICIPANTS_DIR)
+        the_slot = slot if slot is not None else enrolled
+        if the_slot is None:
+            raise TBError(f"--participant {participant}: no counterbalancing slot recorded (the "
+                          "session's order depends on it): enrol with tb participants new, or "
+                          "give --slot N")
         todo = session_writings(proto, pid, the_slot)
         if writing:
             wanted = [base_key(w) for w in writing]

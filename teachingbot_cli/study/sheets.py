@@ -80,32 +80,21 @@ def sheet_pages(protocol, participant_id: str, writings: Sequence[SheetWriting],
     return pages
 
 
-def resolve_participant(spec: str, folder: Path | None) -> tuple[str, Path | None]:
-    """``spec`` is a participant file or an id (found in ``folder``): (id, its file or None)."""
+def resolve_participant(spec: str, folder: Path | None) -> tuple[str, Path | None, int | None]:
+    """``spec`` is a participant file or an id (found in ``folder``): (id, its file or None,
+    the counterbalancing slot the file records, fixed at enrolment, or None)."""
     from teachingbot_cli.study.participants import id_problem, load_participant, participant_files
 
     path = Path(spec)
     if path.suffix == ".toml" or path.is_file():
-        return load_participant(path, warn=False).id, path
+        p = load_participant(path, warn=False)
+        return p.id, path, p.slot
     if folder is not None and folder.is_dir():
         for f in participant_files(folder):
             p = load_participant(f, warn=False)
             if p.id == spec:
-                return p.id, f
+                return p.id, f, p.slot
     problem = id_problem(spec)
     if problem:
         raise TBError(f"--participant {spec!r}: not a participant file, and as an id it {problem}")
-    return spec, None
-
-
-def slot_of(participant_id: str, folder: Path | None) -> int:
-    """The counterbalancing slot the runner gives the participant when the study runs with
-    the participants of ``folder`` (its place among their ids, sorted); 0 without a folder."""
-    from teachingbot_cli.study.participants import load_participant, participant_files
-
-    if folder is None or not folder.is_dir():
-        return 0
-    ids = sorted(load_participant(f, warn=False).id for f in participant_files(folder))
-    if participant_id not in ids:
-        return 0
-    return ids.index(participant_id)
+    return spec, None, None

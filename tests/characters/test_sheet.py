@@ -130,3 +130,26 @@ def test_sheet_make_refuses_other_file_types(tb, tmp_path):
     res = tb("sheet", "make", "--participant", "P0-1", "--out", str(tmp_path / "x.svg"),
              "--writing", "十/pretest/1")
     assert_one_line_error(res, ".pdf or .png")
+
+
+def test_sheet_make_follows_the_slot_recorded_at_enrolment(tb, tmp_path, quick_protocol):
+    """The sheets come in the session's order, which the participant file's slot fixes — not
+    the participant's place among the files of its folder."""
+    from teachingbot_cli.study.sheets import session_writings
+
+    folder = tmp_path / "people"
+    folder.mkdir()
+    (folder / "Q9-1.toml").write_text('id = "Q9-1"\nlevel = 0\nkind = "human"\nslot = 3\n',
+                                      encoding="utf-8")
+    res = tb("sheet", "make", "--protocol", "quick", "--participant", str(folder / "Q9-1.toml"),
+             "--out", str(tmp_path / "s.pdf"), "--json")
+    assert res.exit_code == 0, res.stderr
+    doc = json.loads(res.stdout)
+    assert doc["slot"] == 3
+    assert doc["writings"] == [w.key for w in session_writings(quick_protocol, "Q9-1", 3)]
+    assert doc["writings"] != [w.key for w in session_writings(quick_protocol, "Q9-1", 0)]
+    (folder / "Q9-2.toml").write_text('id = "Q9-2"\nlevel = 0\nkind = "human"\n',
+                                      encoding="utf-8")
+    res = tb("sheet", "make", "--protocol", "quick", "--participant", "Q9-2", "--participants",
+             str(folder), "--out", str(tmp_path / "t.pdf"))
+    assert_one_line_error(res, "Q9-2", "no counterbalancing slot", "--slot")
