@@ -286,15 +286,9 @@ def _fmt(v: Any, digits: int = 2) -> str:
     return f"{v:.{digits}f}" if isinstance(v, float) else str(v)
 
 
-def _p(v: Any) -> str:
-    if v is None or not math.isfinite(v):
-        return "—"
-    return "< 0.001" if v < 0.001 else f"{v:.3f}"
-
-
 def render_html(sweep, summary: list[dict[str, Any]], figures: list[str], fig_dir: Path,
                 done: list[str]) -> str:
-    from teachingbot_cli.analysis.report import _CSS, _table
+    from teachingbot_cli.analysis.report import _CSS, _p, _table
 
     e = html.escape
     info = sweep.info

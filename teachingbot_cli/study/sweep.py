@@ -60,7 +60,6 @@ from __future__ import annotations
 import hashlib
 import itertools
 import json
-import math
 import os
 import re
 from collections.abc import Callable, Mapping
@@ -117,13 +116,6 @@ class Sweep:
     protocol_file: Path
     participants_dir: Path
     text: str
-
-    def variant(self, name: str) -> Variant:
-        for v in self.variants:
-            if v.name == name:
-                return v
-        raise TBError(f"{self.path}: no variant {name!r} (variants: "
-                      f"{', '.join(v.name for v in self.variants)})")
 
 
 # ---------------------------------------------------------------------------------------------
@@ -620,23 +612,3 @@ def read_tests(folder: str | os.PathLike[str]):
     if missing:
         raise DataError(f"{path}: not a sweep table (no column {missing[0]})")
     return df[df["kind"] == "contrast"].reset_index(drop=True)
-
-
-def finite(v: Any) -> float | None:
-    try:
-        f = float(v)
-    except (TypeError, ValueError):
-        return None
-    return f if math.isfinite(f) else None
-
-
-def swept_values(sweep: Sweep) -> dict[str, list[Any]]:
-    """Each swept key's distinct values, in the order the variants give them."""
-    out: dict[str, list[Any]] = {}
-    for k in sweep.swept_keys:
-        seen: list[Any] = []
-        for v in sweep.variants:
-            if v.values[k] not in seen:
-                seen.append(v.values[k])
-        out[k] = seen
-    return out
