@@ -70,7 +70,7 @@ GAP_PX = 8.0  # dry-pen gaps up to 8 px (S = 128: 12 mm of a 200 mm box) are bri
 DUST_PX = 3.0  # blobs under 3 px of the S frame (5 mm of a 200 mm box) left by cleaning
 AGREE_PX = 2.5  # readings whose strokes lie this close (px of S, 2 % of the box) agree
 TURN_GAIN = 0.8  # a turn is taken when it fits with ≤ 0.8 of the residual as photographed
-PAPER_RATIOS = {"a4": 297 / 210, "letter": 279.4 / 215.9}
+PAPER_RATIOS = {p: h / w for p, (w, h) in sheet.PAPERS_MM.items()}  # long side over short
 
 
 class Refused(DataError):
@@ -86,7 +86,6 @@ class Located:
     to_work: np.ndarray  # 3×3
     work_to_box: np.ndarray | None  # 3×3 work px → S px (None in the ink frame)
     detection: dict = field(default_factory=dict)
-    label: sheet.SheetLabel | None = None
     rotation_known: bool = False
     border_mask: bool = False
 
@@ -286,7 +285,7 @@ def _from_markers(bgr, grey8, markers, box_mm, size, key, detection) -> Located:
     box_img = _apply(np.linalg.inv(image_to_box), _BOX_CORNERS * size)
     detection["box_corners_px"] = np.round(box_img, 2).tolist()
     detection["turned_deg"] = _turn_of(image_to_box)
-    return Located("markers", work, to_work, _scale(size / WORK_PX), detection, label, True, True)
+    return Located("markers", work, to_work, _scale(size / WORK_PX), detection, True, True)
 
 
 _BOX_CORNERS = np.array([[0, 0], [1, 0], [1, 1], [0, 1]], float)
@@ -552,7 +551,6 @@ def _without_markers(bgr, grey8, box_mm, size, frame, key, detection) -> Located
     detection["sideways"] = sideways
     sheet_img = _warp(bgr, to_sheet, size_sheet)
     flat = flatten(sheet_img)
-    label = None
     box = None
     if frame in ("auto", "box"):
         box = find_box(_grey8(flat), darkness=_line_darkness(flat))
@@ -564,13 +562,12 @@ def _without_markers(bgr, grey8, box_mm, size, frame, key, detection) -> Located
         sheet_to_work = cv2.getPerspectiveTransform(box.astype(np.float32), target.astype(np.float32))
         to_work = sheet_to_work @ to_sheet
         work = _warp(bgr, to_work, (WORK_PX, WORK_PX))
-        loc = Located("box", work, to_work, _scale(size / WORK_PX), detection, label,
-                      False, True)
+        loc = Located("box", work, to_work, _scale(size / WORK_PX), detection, False, True)
         box_img = _apply(np.linalg.inv(to_work), target)
         detection["box_corners_px"] = np.round(box_img, 2).tolist()
     else:
         detection["box_found"] = False
-        loc = Located("ink", sheet_img, to_sheet, None, detection, label, False)
+        loc = Located("ink", sheet_img, to_sheet, None, detection, False)
     return loc
 
 
@@ -898,7 +895,7 @@ def extract_photo(image: np.ndarray, reference: ReferenceCharacter, box_mm: floa
     if loc.frame in ("markers", "box"):
         px_mm = WORK_PX / box_mm
     elif "paper" in det:
-        px_mm = max(hh, ww) / (297.0 if det["paper"] == "a4" else 279.4)
+        px_mm = max(hh, ww) / max(sheet.PAPERS_MM[det["paper"]])
     else:
         px_mm = max(hh, ww) / 300.0  # unknown scale: as if the picture spanned a page
     flat = flatten(work, stroke_px=8.0 * px_mm)
