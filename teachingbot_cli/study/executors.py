@@ -130,25 +130,13 @@ class PortableJob:
     topic: str
 
 
-def _population_beside(participant_path: Path) -> Path | None:
-    """The population file the simulated learner would use for this participant file."""
-    from teachingbot_cli.paths import PARTICIPANTS_DIR
-    from teachingbot_cli.study.participants import POPULATION_FILE
-
-    beside = participant_path.parent / POPULATION_FILE
-    if beside.is_file():
-        return beside
-    default = PARTICIPANTS_DIR / POPULATION_FILE
-    return default if default.is_file() else None
-
-
 def portable(job, topic: str) -> PortableJob:
     """Read a job's files into a :class:`PortableJob` (the protocol with its ``extends``
     resolved)."""
     import tomli_w
 
     from teachingbot_cli.config import read_toml
-    from teachingbot_cli.study.participants import load_participant
+    from teachingbot_cli.study.participants import load_participant, population_for
     from teachingbot_cli.study.protocol import load_protocol
     from teachingbot_cli.study.session import session_folder
 
@@ -163,7 +151,8 @@ def portable(job, topic: str) -> PortableJob:
                       "simulated participants only (a person's session needs the lab's robot "
                       "and operator: run it without --scheduler)")
     resolved = read_toml(_protocol_file(job.protocol_path))
-    pop = _population_beside(ppath)
+    pop = population_for(ppath.parent)
+    pop = pop if pop.is_file() else None
     folder = session_folder(Path(job.out), protocol, participant)
     existing: dict[str, bytes] = {}
     if job.resume and folder.is_dir():

@@ -157,6 +157,15 @@ def load_participant(path: str | os.PathLike[str], warn: bool = True) -> Partici
     return p
 
 
+def population_for(folder: str | os.PathLike[str]) -> Path:
+    """The population file simulated participants of ``folder`` are made with: the
+    ``population.toml`` beside them, else ``participants/population.toml``."""
+    from teachingbot_cli.paths import PARTICIPANTS_DIR
+
+    beside = Path(folder) / POPULATION_FILE
+    return beside if beside.is_file() else PARTICIPANTS_DIR / POPULATION_FILE
+
+
 def participant_files(folder: str | os.PathLike[str]) -> list[Path]:
     """The participant files of ``folder``: every ``*.toml`` but ``population.toml``."""
     folder = Path(folder)

@@ -72,6 +72,7 @@ from pydantic import Field
 from teachingbot_cli import config
 from teachingbot_cli.config import Section, atomic_write_text
 from teachingbot_cli.errors import ConfigError, TBError
+from teachingbot_cli.study.participants import population_for
 
 SPEC_TABLES = ("sweep", "base", "grid", "variant")
 POPULATION = "population"
@@ -272,17 +273,9 @@ def _effective(sweep: Sweep, v: Variant, key: str) -> Any:
     if t == "protocol":
         return get_dotted(config.read_toml(sweep.protocol_file), key)
     if t == POPULATION:
-        return get_dotted(config.read_toml(population_file(sweep.participants_dir)),
+        return get_dotted(config.read_toml(population_for(sweep.participants_dir)),
                           key.split(".", 1)[1])
     return None
-
-
-def population_file(folder: Path) -> Path:
-    from teachingbot_cli.paths import PARTICIPANTS_DIR
-    from teachingbot_cli.study.participants import POPULATION_FILE
-
-    beside = Path(folder) / POPULATION_FILE
-    return beside if beside.is_file() else PARTICIPANTS_DIR / POPULATION_FILE
 
 
 # ---------------------------------------------------------------------------------------------
@@ -326,7 +319,7 @@ def replicate_inputs(sweep: Sweep, v: Variant, r: int) -> ReplicateInputs:
 
     where = f"{sweep.path}: variant {v.name}"
     protocol = config.read_toml(sweep.protocol_file)
-    population = config.read_toml(population_file(sweep.participants_dir))
+    population = config.read_toml(population_for(sweep.participants_dir))
     learner: dict[str, Any] = {}
     for key, value in v.overrides.items():
         t = target(key)
