@@ -137,7 +137,7 @@ def portable(job, topic: str) -> PortableJob:
 
     from teachingbot_cli.config import read_toml
     from teachingbot_cli.study.participants import load_participant, population_for
-    from teachingbot_cli.study.protocol import load_protocol
+    from teachingbot_cli.study.protocol import load_protocol, protocol_path
     from teachingbot_cli.study.session import session_folder
 
     if job.robot not in (None, "sim"):
@@ -150,7 +150,7 @@ def portable(job, topic: str) -> PortableJob:
         raise TBError(f"{ppath}: participant {participant.id} is a person; --scheduler runs "
                       "simulated participants only (a person's session needs the lab's robot "
                       "and operator: run it without --scheduler)")
-    resolved = read_toml(_protocol_file(job.protocol_path))
+    resolved = read_toml(protocol_path(job.protocol_path))
     pop = population_for(ppath.parent)
     pop = pop if pop.is_file() else None
     folder = session_folder(Path(job.out), protocol, participant)
@@ -161,15 +161,6 @@ def portable(job, topic: str) -> PortableJob:
     rel = folder.relative_to(Path(job.out)).as_posix()
     return PortableJob(tomli_w.dumps(resolved), ppath.read_text(encoding="utf-8"), ppath.name,
                        pop.read_text(encoding="utf-8") if pop else None, existing, rel, job, topic)
-
-
-def _protocol_file(path: str) -> Path:
-    from teachingbot_cli.paths import PROTOCOLS_DIR
-
-    p = Path(path)
-    if not p.suffix and not p.exists() and (PROTOCOLS_DIR / f"{p}.toml").exists():
-        return PROTOCOLS_DIR / f"{p}.toml"
-    return p
 
 
 def run_portable(pj: PortableJob) -> dict[str, Any]:

@@ -88,11 +88,18 @@ def check_consistency(protocol: Protocol, source: str | os.PathLike[str]) -> Non
                           "them equal")
 
 
-def load_protocol(path: str | os.PathLike[str]) -> Protocol:
-    """Load a protocol file; a bare name (``paper``) means ``protocols/<name>.toml``."""
+def protocol_path(path: str | os.PathLike[str]) -> Path:
+    """A protocol file's path; a bare name (``paper``) that is no file means
+    ``protocols/<name>.toml`` when that exists."""
     p = Path(path)
     if not p.suffix and not p.exists() and (PROTOCOLS_DIR / f"{p}.toml").exists():
-        p = PROTOCOLS_DIR / f"{p}.toml"
+        return PROTOCOLS_DIR / f"{p}.toml"
+    return p
+
+
+def load_protocol(path: str | os.PathLike[str]) -> Protocol:
+    """Load a protocol file; a bare name (``paper``) means ``protocols/<name>.toml``."""
+    p = protocol_path(path)
     protocol = config.load(Protocol, p)
     check_consistency(protocol, p)
     return protocol
