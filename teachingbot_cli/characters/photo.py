@@ -1141,6 +1141,14 @@ def read_labels(image: np.ndarray, box_mm: float, size: int = 128) -> list[sheet
     else by searching the picture for a QR code."""
     _, grey8 = prepare(image)
     markers = sheet.detect_markers(grey8)
+    if markers:
+        return _marked_labels(grey8, markers, box_mm, size)
+    lab = sheet.decode_label(sheet.shrink(grey8, 2000 / max(grey8.shape)))
+    return [lab] if lab is not None else []
+
+
+def _marked_labels(grey8: np.ndarray, markers, box_mm: float, size: int) -> list[sheet.SheetLabel]:
+    """The labels of the boxes ``markers`` (detected in ``grey8``) place."""
     labels = []
     for s in sorted({m.slot for m in markers}):
         fix = sheet.locate_box(markers, s, box_mm, size)
@@ -1148,10 +1156,7 @@ def read_labels(image: np.ndarray, box_mm: float, size: int = 128) -> list[sheet
             lab = sheet.read_label(grey8, fix.homography, box_mm, size)
             if lab is not None:
                 labels.append(lab)
-    if labels or markers:
-        return labels
-    lab = sheet.decode_label(sheet.shrink(grey8, 2000 / max(grey8.shape)))
-    return [lab] if lab is not None else []
+    return labels
 
 
 @dataclass(frozen=True)
@@ -1171,12 +1176,14 @@ def check_view(image: np.ndarray, box_mm: float, min_sharpness: float) -> ViewCh
 
     bgr, grey8 = prepare(image)
     markers = sheet.detect_markers(grey8)
+    fix = None
     if markers:
         slot = max({m.slot for m in markers}, key=lambda s: sum(m.slot == s for m in markers))
         fix = sheet.locate_box(markers, slot, box_mm, 128)
+    if fix is not None:
         to_work = _scale(WORK_PX / 128) @ fix.homography
         region = _warp(bgr, to_work, (WORK_PX, WORK_PX))
-        labels = tuple(read_labels(image, box_mm))
+        labels = tuple(_marked_labels(grey8, markers, box_mm, 128))
     else:
         quad = find_sheet(grey8)
         if quad is None:
