@@ -12,6 +12,7 @@ import os
 
 import numpy as np
 
+from teachingbot_cli.characters import sheet
 from teachingbot_cli.characters.glyphs import glyph_family
 from teachingbot_cli.characters.glyphs import installed_cjk_font as _cjk_font
 from teachingbot_cli.characters.reference import ReferenceCharacter
@@ -171,9 +172,8 @@ def photo_figure(image: np.ndarray, ref: ReferenceCharacter, writing,
     how = det.get("method", writing.frame)
     extra = f", turned back {det['turned_deg']}°" if det.get("turned_deg") else ""
     font = title_font(ref.char, ref.data)
-    key = f", label {det['label'].split('|')[2]}" if det.get("label") else ""
-    if not font:  # the key names the character: its code point then
-        key = key.replace(ref.char, f"U+{ord(ref.char):04X}")
+    lab = sheet.SheetLabel.decode(det["label"]) if det.get("label") else None
+    key = f", label {lab.key if font else sheet.printable(lab.key)}" if lab else ""
     ax.set_title(f"photo: {how}{key}{extra}", fontsize=9, **font)
     bx.imshow(writing.normalised_image, cmap="gray", vmin=0, vmax=255, extent=(0, s, s, 0))
     if not writing.no_ink:

@@ -30,14 +30,17 @@ def _char(text: str) -> str:
 
 def _detected(writing) -> str:
     """One phrase on how the box was found."""
+    from teachingbot_cli.characters.sheet import SheetLabel
+
     d = writing.detection
     if not d:
         return f"{writing.frame} frame"
     parts = [f"{writing.frame} frame"]
     if d.get("method") == "markers":
         parts.append(f"{d.get('markers_used', 0)} markers")
-        if d.get("label"):
-            parts.append(f"label {d['label'].split('|')[2]}")
+        label = SheetLabel.decode(d["label"]) if d.get("label") else None
+        if label is not None:
+            parts.append(f"label {label.key}")
     elif d.get("method") == "sheet":
         parts.append("sheet found" + (", box found" if d.get("box_found") else ""))
     elif d.get("box_found"):
