@@ -29,6 +29,7 @@ from typing import Any
 
 import numpy as np
 
+from teachingbot_cli.config import atomic_write_text
 from teachingbot_cli.errors import DataError
 
 FORMAT = "teachingbot-sweep/1"
@@ -368,8 +369,7 @@ def write_sweep_outputs(sweep, out: str | Path, blocks: dict[str, str] | None = 
           "power", "power_ci_low", "power_ci_high"])
     fig_dir = out / FIGURES_DIR
     figures = metric_figures(sweep, summary, fig_dir) if summary else []
-    (out / "report.html").write_text(render_html(sweep, summary, figures, fig_dir, done),
-                                     encoding="utf-8")
+    atomic_write_text(out / "report.html", render_html(sweep, summary, figures, fig_dir, done))
     doc = {"format": FORMAT, "name": sweep.info.name, "replicates": sweep.info.replicates,
            "seed": sweep.info.seed, "alpha": sweep.info.alpha,
            "swept_keys": sweep.swept_keys,
@@ -386,12 +386,12 @@ def write_sweep_outputs(sweep, out: str | Path, blocks: dict[str, str] | None = 
             raise DataError(f"{sweep.path} [sweep]: document = {sweep.info.document!r}: cannot "
                             f"be read ({e.strerror})") from None
         name = template.name.removesuffix(".in")
-        (out / name).write_text(render_document(text, sweep, summary, blocks or {},
-                                                where=str(template)), encoding="utf-8")
+        atomic_write_text(out / name, render_document(text, sweep, summary, blocks or {},
+                                                      where=str(template)))
         doc["files"].append(name)
         doc["document"] = name
-    (out / "sweep.json").write_text(json.dumps(doc, ensure_ascii=False, indent=1,
-                                               allow_nan=False) + "\n", encoding="utf-8")
+    atomic_write_text(out / "sweep.json", json.dumps(doc, ensure_ascii=False, indent=1,
+                                                     allow_nan=False) + "\n")
     return doc
 
 
