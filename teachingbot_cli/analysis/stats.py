@@ -103,10 +103,18 @@ def paired_test(a, b, *, metric: str = "", names: tuple[str, str] = ("a", "b"),
                           ci_low=float(d.mean()), ci_high=float(d.mean()),
                           note="all differences are equal: t is undefined")
     res = stats.ttest_rel(a, b)
-    half = float(stats.t.ppf(0.5 + confidence / 2, n - 1)) * sd / np.sqrt(n)
+    half = t_half_width(sd, n, confidence)
     return PairedTest(**base, sd_diff=sd, t=float(res.statistic), df=n - 1,
                       p=float(res.pvalue), d_z=float(d.mean() / sd),
                       ci_low=float(d.mean() - half), ci_high=float(d.mean() + half))
+
+
+def t_half_width(sd: float, n: int, confidence: float = 0.95) -> float:
+    """Half the width of the t-interval of a mean of ``n`` values of sample SD ``sd``:
+    t_{(1 + confidence) / 2, n − 1} · sd / √n."""
+    from scipy import stats
+
+    return float(stats.t.ppf(0.5 + confidence / 2, n - 1)) * sd / np.sqrt(n)
 
 
 def holm(pvalues) -> np.ndarray:

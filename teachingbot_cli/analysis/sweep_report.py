@@ -44,13 +44,12 @@ ROW_COLUMNS = ("variant", "replicate", "kind", "term", "a", "b", "metric", "unit
 
 
 def _t_interval(values, confidence: float = 0.95) -> tuple[float, float]:
-    from scipy import stats
+    from teachingbot_cli.analysis.stats import t_half_width
 
     v = np.asarray([x for x in values if x is not None and math.isfinite(x)], dtype=float)
     if len(v) < 2:
         return float("nan"), float("nan")
-    half = float(stats.t.ppf(0.5 + confidence / 2, len(v) - 1)) * float(np.std(v, ddof=1)) \
-        / math.sqrt(len(v))
+    half = t_half_width(float(np.std(v, ddof=1)), len(v), confidence)
     return float(v.mean()) - half, float(v.mean()) + half
 
 
@@ -281,15 +280,9 @@ def _tick(text: str, limit: int = 24) -> str:
 # Report
 
 
-def _fmt(v: Any, digits: int = 2) -> str:
-    if v is None or (isinstance(v, float) and not math.isfinite(v)):
-        return "—"
-    return f"{v:.{digits}f}" if isinstance(v, float) else str(v)
-
-
 def render_html(sweep, summary: list[dict[str, Any]], figures: list[str], fig_dir: Path,
                 done: list[str]) -> str:
-    from teachingbot_cli.analysis.report import _CSS, _p, _table
+    from teachingbot_cli.analysis.report import _CSS, _fmt, _p, _table
 
     e = html.escape
     info = sweep.info

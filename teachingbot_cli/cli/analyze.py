@@ -8,7 +8,7 @@ from typing import Annotated, Literal
 
 import typer
 
-from teachingbot_cli.cli.console import console, err_console, print_json
+from teachingbot_cli.cli.console import console, err_console, number, print_json
 
 
 def _pm(s: dict | None) -> str:
@@ -21,10 +21,6 @@ def _p(v: float | None) -> str:
     if v is None:
         return "—"
     return "< 0.001" if v < 0.001 else f"{v:.3f}"
-
-
-def _f(v: float | None, fmt: str = ".2f") -> str:
-    return "—" if v is None else format(v, fmt)
 
 
 def _table(title: str, headers: list[str], rows: list[list[str]], *, names: tuple[str, ...] = (),
@@ -87,9 +83,9 @@ def _print(results, holm: bool) -> None:
         cols.insert(9, "p Holm")
     rows = []
     for t in doc["tests"]["results"]:
-        row = [t["metric"], t["a"], t["b"], str(t["n"]), _f(t["mean_diff"]),
-               f"[{_f(t['ci_low'])}, {_f(t['ci_high'])}]", _f(t["t"]), str(t["df"]),
-               _p(t["p"]), _f(t["d_z"])]
+        row = [t["metric"], t["a"], t["b"], str(t["n"]), number(t["mean_diff"]),
+               f"[{number(t['ci_low'])}, {number(t['ci_high'])}]", number(t["t"]), str(t["df"]),
+               _p(t["p"]), number(t["d_z"])]
         if holm:
             row.insert(9, _p(t["p_holm"]))
         rows.append(row)

@@ -18,6 +18,11 @@ def print_json(doc: Any) -> None:
     sys.stdout.flush()
 
 
+def number(v: float | None, fmt: str = ".2f") -> str:
+    """A number in a terminal table: ``—`` where there is none."""
+    return "—" if v is None else format(v, fmt)
+
+
 def progress_bars(label_width: int):
     """The progress display of long commands, on stderr: label, bar, done/total, elapsed."""
     from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn

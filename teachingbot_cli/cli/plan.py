@@ -8,11 +8,7 @@ from typing import Annotated
 
 import typer
 
-from teachingbot_cli.cli.console import console, err_console, print_json
-
-
-def _f(v, fmt: str = ".2f") -> str:
-    return "—" if v is None else format(v, fmt)
+from teachingbot_cli.cli.console import console, err_console, number, print_json
 
 
 def _protocol_comparisons(protocol: str):
@@ -125,7 +121,7 @@ def register(root: typer.Typer) -> None:
                     else:
                         low = f" ({r.n_at_ci_low} at CI bound)" if r.n_at_ci_low else ""
                         cells.append(f"{r.n} ({r.achieved_power:.3f}){low}")
-                t.add_row(metric, f"{a} − {b}", _f(r0.d_z), str(r0.pilot_n or "—"), ci,
+                t.add_row(metric, f"{a} − {b}", number(r0.d_z), str(r0.pilot_n or "—"), ci,
                           str(r0.family), *cells, next((r.note for r in rs if r.note), ""))
             console.print(t)
         if sim:
@@ -137,9 +133,9 @@ def register(root: typer.Typer) -> None:
                              else "right")
             for s in sim:
                 t.add_row(s.variant, s.metric, f"{s.a} − {s.b}", str(s.n_participants or "—"),
-                          str(s.replicates), str(s.significant), _f(s.power),
+                          str(s.replicates), str(s.significant), number(s.power),
                           "—" if s.ci_low is None else f"[{s.ci_low:.2f}, {s.ci_high:.2f}]",
-                          _f(s.mean_d_z))
+                          number(s.mean_d_z))
             console.print(t)
             if any(s.replicates < 20 for s in sim):
                 err_console.print("note: fewer than 20 replicates give wide intervals; raise "
