@@ -50,8 +50,8 @@ def entity(entity_id: str, ns: int, *, lines: Sequence[dict] = (), spheres: Sequ
         "timestamp": stamp(ns), "frame_id": FRAME, "id": entity_id,
         "lifetime": {"sec": 0, "nsec": 0}, "frame_locked": False,
         "metadata": [{"key": k, "value": v} for k, v in (metadata or {}).items()],
-        "arrows": [], "cubes": [], "spheres": list(spheres), "cylinders": [],
-        "lines": list(lines), "triangles": [], "texts": [], "models": [],
+        **{kind: [] for kind in schemas.SCENE_PRIMITIVES},
+        "spheres": list(spheres), "lines": list(lines),
     }
 
 
