@@ -216,8 +216,6 @@ def smooth(points: np.ndarray, sigma_px: float, step_px: float = 0.25) -> np.nda
     point reflection (2·p₀ − p_k), which keeps the curve's position and tangent at its ends
     instead of pulling them inwards as plain reflection would.
     """
-    from scipy.ndimage import gaussian_filter1d
-
     p = np.asarray(points, float).reshape(-1, 2)
     length = arc_length(p)[-1] if len(p) > 1 else 0.0
     if sigma_px <= 0 or length <= 0:
@@ -229,7 +227,29 @@ def smooth(points: np.ndarray, sigma_px: float, step_px: float = 0.25) -> np.nda
     head = 2 * dense[0] - dense[pad:0:-1]
     tail = 2 * dense[-1] - dense[-2:-pad - 2:-1]
     ext = np.concatenate([head, dense, tail], axis=0)
-    out = gaussian_filter1d(ext, sigma, axis=0, mode="nearest")[pad:pad + n]
+    return gaussian_1d(ext, sigma)[pad:pad + n]
+
+
+def gaussian_1d(x: np.ndarray, sigma: float, truncate: float = 4.0) -> np.ndarray:
+    """Gaussian smoothing along the first axis, the ends continued by their edge values.
+
+    The same kernel (radius ``int(truncate·σ + ½)``, normalised samples) and the same order of
+    floating-point operations as ``scipy.ndimage.gaussian_filter1d(x, σ, axis=0,
+    mode="nearest")``, whose results it reproduces bit for bit (a test checks it), without
+    importing ``scipy.ndimage`` (a tenth of a second of every command's start-up).
+    """
+    x = np.asarray(x, float)
+    radius = int(truncate * float(sigma) + 0.5)
+    k = np.arange(-radius, radius + 1)
+    weights = np.exp(-0.5 / (sigma * sigma) * k ** 2)
+    weights = weights / weights.sum()
+    n = len(x)
+    padded = np.concatenate([np.repeat(x[:1], radius, axis=0), x,
+                             np.repeat(x[-1:], radius, axis=0)])
+    out = padded[radius:radius + n] * weights[radius]
+    for j in range(radius, 0, -1):  # outermost pair first, as scipy's symmetric correlation
+        out = out + (padded[radius - j:radius - j + n] + padded[radius + j:radius + j + n]) \
+            * weights[radius + j]
     return out
 
 
