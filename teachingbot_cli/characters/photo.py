@@ -163,7 +163,11 @@ def _warp(bgr: np.ndarray, to_work: np.ndarray, size: tuple[int, int]) -> np.nda
         src = small
     out = cv2.warpPerspective(src, sheet._continuous_to_opencv(m), (w, h),
                               flags=cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE)
-    return out.astype(np.float32) / 255.0 if out.dtype == np.uint8 else out
+    if out.dtype != np.uint8:
+        return out
+    f = out.astype(np.float32)
+    f /= 255.0
+    return f
 
 
 def _scale(factor_x: float, factor_y: float | None = None) -> np.ndarray:
@@ -633,7 +637,8 @@ def flatten(bgr: np.ndarray, stroke_px: float | None = None) -> np.ndarray:
     paper = cv2.morphologyEx(small, cv2.MORPH_CLOSE, kernel, borderType=cv2.BORDER_REPLICATE)
     paper = cv2.GaussianBlur(paper, (0, 0), 1.5)  # smooth the plateaus, keep shadow edges
     paper = cv2.resize(paper, (w, h), interpolation=cv2.INTER_LINEAR)
-    return np.clip(bgr / np.maximum(paper, 0.03), 0.0, 1.0)
+    out = bgr / np.maximum(paper, 0.03)  # ≥ 0: an image over a positive paper brightness
+    return np.minimum(out, 1.0, out=out)
 
 
 def _line_darkness(flat: np.ndarray) -> np.ndarray:
@@ -725,8 +730,10 @@ def remove_specks(ink: np.ndarray, min_extent_px: float, dot_px: float = 0.0,
             if not small.any() or not kept.any():
                 break
             dist = cv2.distanceTransform((~kept[labels]).astype(np.uint8), cv2.DIST_L2, 3)
+            # each small blob's distance to the nearest kept one: the least over its pixels
+            on = small[labels]
             nearest = np.full(n, np.inf)
-            np.minimum.at(nearest, labels.ravel(), dist.ravel())
+            np.minimum.at(nearest, labels[on], dist[on])
             close = small & (nearest <= near_px)
             kept |= close
             small &= ~close
@@ -777,10 +784,8 @@ def remove_straight_lines(ink: np.ndarray, lines_bw: np.ndarray, min_len_px: flo
     if lines is None:
         return ink, 0
     lines = lines.reshape(-1, 2) * [2.0, 1.0]  # ρ back to full-size pixels
-    ink_dist = cv2.distanceTransform(ink.astype(np.uint8), cv2.DIST_L2, 3)
-    line_dist = cv2.distanceTransform(u8, cv2.DIST_L2, 3)
     grown = cv2.dilate(u8, np.ones((3, 3), np.uint8)) > 0
-    ink_grown = cv2.dilate(ink.astype(np.uint8), np.ones((3, 3), np.uint8)) > 0
+    ink_grown = line_dist = None  # made when a line passes the first checks (most do not)
     out = ink.copy()
     bands = np.zeros((h, w), bool)
     removed = 0
@@ -808,9 +813,13 @@ def remove_straight_lines(ink: np.ndarray, lines_bw: np.ndarray, min_len_px: flo
             continue
         # and in the ink along most of its length: a line the ink map does not show (a
         # coloured grid) is no business of the ink, even where a stroke runs along it
+        if ink_grown is None:
+            ink_grown = cv2.dilate(ink.astype(np.uint8), np.ones((3, 3), np.uint8)) > 0
         in_ink = np.array_split(ink_grown[ys, xs][idx[0]:idx[-1] + 1], 6)
         if sum(float(p.mean()) >= 0.05 for p in in_ink) < 4:
             continue
+        if line_dist is None:
+            line_dist = cv2.distanceTransform(u8, cv2.DIST_L2, 3)
         # the line's width: twice the largest distance-to-edge across it, sample by sample
         across = np.max([line_dist[np.clip(ys + int(round(o * c)), 0, h - 1),
                                    np.clip(xs + int(round(o * sn)), 0, w - 1)]
@@ -834,6 +843,7 @@ def remove_straight_lines(ink: np.ndarray, lines_bw: np.ndarray, min_len_px: flo
         candidates.append((band > 0, lw, k))
     if not candidates:
         return ink, 0
+    ink_dist = cv2.distanceTransform(ink.astype(np.uint8), cv2.DIST_L2, 3)
     on_lines = np.logical_or.reduce([b for b, _, _ in candidates])
     rest = ink & ~on_lines
     writing_width = 4.0 * float(ink_dist[rest].mean()) if rest.sum() >= 20 else np.inf
@@ -1073,7 +1083,7 @@ def _orientation(ink: np.ndarray, reference: ReferenceCharacter, loc: Located
     candidates = (0, 2) if on_sheet else (0, 1, 2, 3)
     size = reference.image_size
     ref_box = reference.ink_bbox()
-    ref_dt = _distance_map(skeleton.thin(reference.image < 128, "guo_hall"))
+    ref_dt = _reference_distance_map(reference)
     ref_pts = reference.waypoints.concatenated()
     residual = {}
     for k in candidates:
@@ -1103,6 +1113,22 @@ def _orientation(ink: np.ndarray, reference: ReferenceCharacter, loc: Located
     if rival is None or residual[rival] * TURN_GAIN >= residual[choice]:
         return choice, None
     return choice, rival
+
+
+_REF_DT: dict[int, tuple[ReferenceCharacter, np.ndarray]] = {}
+
+
+def _reference_distance_map(reference: ReferenceCharacter) -> np.ndarray:
+    """The distance map of the reference's skeleton (computed once per reference object)."""
+    hit = _REF_DT.get(id(reference))
+    if hit is not None and hit[0] is reference:
+        return hit[1]
+    dt = _distance_map(skeleton.thin(reference.image < 128, "guo_hall"))
+    dt.setflags(write=False)
+    if len(_REF_DT) >= 32:
+        _REF_DT.clear()
+    _REF_DT[id(reference)] = (reference, dt)
+    return dt
 
 
 def _distance_map(mask: np.ndarray) -> np.ndarray:
