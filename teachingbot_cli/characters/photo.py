@@ -157,7 +157,11 @@ def _warp(bgr: np.ndarray, to_work: np.ndarray, size: tuple[int, int]) -> np.nda
                np.linalg.norm(corners[3] - corners[2]), np.linalg.norm(corners[0] - corners[3]))
     factor = max(w, h) / max(span, 1.0)
     if factor < 0.6:
-        small = sheet.shrink(src, factor / 0.8)
+        # halved (Gaussian pyramid) until the warp shrinks by no more than 0.6 (no final
+        # area resize: on a photo it took longer than the warp itself)
+        small = src
+        while factor * src.shape[1] / small.shape[1] < 0.6 and min(small.shape[:2]) >= 16:
+            small = cv2.pyrDown(small)
         sx, sy = small.shape[1] / src.shape[1], small.shape[0] / src.shape[0]
         m = m @ np.diag([1 / sx, 1 / sy, 1.0])
         src = small

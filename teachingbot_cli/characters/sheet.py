@@ -388,6 +388,7 @@ def write_sheets(pages: Sequence[SheetPage], path: str | os.PathLike[str],
 # ----------------------------------------------------------------------------- reading
 
 DETECT_SIDE = 1600  # markers are looked for in a copy no larger than this (px, long side)
+DETECT_AS_IS = 0.8  # … unless that copy would be at least 0.8 of the photo's size
 
 
 @dataclass(frozen=True)
@@ -445,7 +446,10 @@ def detect_markers(grey: np.ndarray) -> list[Marker]:
     import cv2
 
     h, w = grey.shape
-    small = shrink(grey, DETECT_SIDE / max(h, w))
+    factor = DETECT_SIDE / max(h, w)
+    # a photo not much larger than DETECT_SIDE is searched as it is: the area resize would
+    # cost more than the larger search
+    small = shrink(grey, factor) if factor < DETECT_AS_IS else grey
     scale = small.shape[1] / w
     detector = _detector()
     corners, ids, _ = detector.detectMarkers(small)
