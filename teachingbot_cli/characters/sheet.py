@@ -534,7 +534,11 @@ def read_label(grey: np.ndarray, image_to_box: np.ndarray, box_mm: float, size: 
     detector = cv2.QRCodeDetector()
     inner = side * pad / (qs + 2 * pad)
     sharp = cv2.addWeighted(crop, 1.8, cv2.GaussianBlur(crop, (0, 0), 2.0), -0.8, 0)
-    for img in (crop, sharp):  # a blurred photo's code often reads once sharpened
+    # a blurred photo's code often reads once sharpened, a dark or unevenly lit one once
+    # thresholded against its neighbourhood (about four modules wide)
+    local = cv2.adaptiveThreshold(crop, 255, cv2.ADAPTIVE_THRESH_GAUSSIAN_C,
+                                  cv2.THRESH_BINARY, (side // 8) | 1, 2)
+    for img in (crop, sharp, local):
         for n in (29, 33, 37, 41):
             q0 = inner + side * (qs * 2 / n) / (qs + 2 * pad)
             q1 = side - q0
