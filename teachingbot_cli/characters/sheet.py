@@ -388,7 +388,7 @@ def write_sheets(pages: Sequence[SheetPage], path: str | os.PathLike[str],
 # ----------------------------------------------------------------------------- reading
 
 DETECT_SIDE = 1600  # markers are looked for in a copy no larger than this (px, long side)
-DETECT_AS_IS = 0.8  # … unless that copy would be at least 0.8 of the photo's size
+DETECT_AS_IS = 0.8  # … or at most 1/0.8 of it (the photo's pyramid level, as it is)
 
 
 @dataclass(frozen=True)
@@ -440,16 +440,17 @@ def _detector():
 
 
 def detect_markers(grey: np.ndarray) -> list[Marker]:
-    """The sheet markers in a uint8 grey image (looked for at ≤ ``DETECT_SIDE`` px, corners
+    """The sheet markers in a uint8 grey image (looked for at about ``DETECT_SIDE`` px, corners
     refined on the full image). A marker id seen twice (two sheets in one photo) keeps the
     larger."""
     import cv2
 
     h, w = grey.shape
-    factor = DETECT_SIDE / max(h, w)
-    # a photo not much larger than DETECT_SIDE is searched as it is: the area resize would
-    # cost more than the larger search
-    small = shrink(grey, factor) if factor < DETECT_AS_IS else grey
+    # halved (Gaussian pyramid) until no more than 1/DETECT_AS_IS of DETECT_SIDE: an area
+    # resize to exactly DETECT_SIDE would cost more than the larger search
+    small = grey
+    while max(small.shape) * DETECT_AS_IS > DETECT_SIDE:
+        small = cv2.pyrDown(small)
     scale = small.shape[1] / w
     detector = _detector()
     corners, ids, _ = detector.detectMarkers(small)
