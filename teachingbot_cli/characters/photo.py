@@ -138,8 +138,9 @@ def _apply(h: np.ndarray, pts: np.ndarray) -> np.ndarray:
 def _warp(bgr: np.ndarray, to_work: np.ndarray, size: tuple[int, int]) -> np.ndarray:
     """Warp the image by ``to_work`` (continuous frames) into ``size`` (w, h) as float32 [0, 1].
 
-    Only the source region is used; when it is much larger than the target it is area-filtered
-    down first, so that thin pen lines are averaged, not skipped.
+    Only the source region is used; when it is much larger than the target it is halved first
+    (Gaussian pyramid) until the warp shrinks it by no more than 0.6, so that thin pen lines are
+    averaged, not skipped.
     """
     import cv2
 
