@@ -13,6 +13,11 @@ first. The registration is an iterative closest point fit of an affine map ``x �
 - the fit is scored by the capped symmetric chamfer distance (:func:`chamfer`), which, unlike
   a trimmed residual, still sees a reference stroke that overhangs the ink.
 
+Nearest neighbours are found by brute force over all point–pixel pairs (the sets are a few
+hundred points), ties going to the lowest index. In a process that has numba loaded (the
+study's) the loops run compiled (:mod:`~teachingbot_cli.characters.icp_kernel`), elsewhere (a
+single photo) as the numpy functions here; the two differ by float rounding only.
+
 The fitted map is "implausible" when it scales by less than ½ or more than 2, stretches one
 axis against the other by more than ``MAX_ANISOTROPY`` or rotates by more than
 ``MAX_ROTATION_DEG``: then the strokes found under it are all doubtful.
@@ -20,6 +25,7 @@ axis against the other by more than ``MAX_ANISOTROPY`` or rotates by more than
 
 from __future__ import annotations
 
+import sys
 from dataclasses import dataclass
 
 import numpy as np
@@ -33,6 +39,8 @@ MAX_ANISOTROPY = 1.6
 MAX_ROTATION_DEG = 25.0
 RIDGE = 0.05
 PRUNE_RATIO = 1.5
+TOLERANCE = 1e-4  # ICP stops when no entry of the map moves by more
+SHIFT_TOLERANCE = 1e-3  # px: a stroke's shift stops when its step is shorter
 
 
 @dataclass(frozen=True)
@@ -77,30 +85,72 @@ def _fit(p: np.ndarray, q: np.ndarray, w: np.ndarray) -> np.ndarray:
     λ = ``RIDGE`` × the mean per-axis spread this leaves a well-spread character free to shear
     and stretch, and stops a one-dimensional one (一, 丨) from collapsing along its thin axis,
     where the data say nothing.
+
+    In the plane S has a closed form: with C = Σ w Q Pᵀ, the rotation R maximising tr(Rᵀ C)
+    (Umeyama's, a reflection excluded) has cos, sin ∝ (C₀₀ + C₁₁, C₁₀ − C₀₁) and the maximum
+    s·tr(Σ w P Pᵀ) is their norm, so ``S = [[a, −b], [b, a]] / tr(Σ w P Pᵀ)`` with
+    a = C₀₀ + C₁₁, b = C₁₀ − C₀₁ — no SVD (the same S as the SVD's U·diag(1, ±1)·Vᵀ scaled).
     """
     w = w / w.sum()
     pm, qm = w @ p, w @ q
     pc, qc = p - pm, q - qm
-    cross = (qc * w[:, None]).T @ pc  # Σ w Q Pᵀ
-    spread = (pc * w[:, None]).T @ pc  # Σ w P Pᵀ
-    u, sig, vt = np.linalg.svd(cross)
-    r = u @ vt  # orthogonal: det = ±1, so the sign of the 2×2 formula is exact
-    flip = -1.0 if r[0, 0] * r[1, 1] - r[0, 1] * r[1, 0] < 0 else 1.0
-    d = np.diag([1.0, flip])
-    rot = u @ d @ vt
-    scale = float((sig[0] + sig[1] * flip) / max(np.trace(spread), 1e-12))
-    sim = scale * rot
-    lam = RIDGE * np.trace(spread) / 2
-    a = (cross + lam * sim) @ np.linalg.inv(spread + lam * np.eye(2))
+    wp = pc * w[:, None]
+    cross = qc.T @ wp  # Σ w Q Pᵀ
+    spread = pc.T @ wp  # Σ w P Pᵀ
+    tr = spread[0, 0] + spread[1, 1]
+    k = 1.0 / max(tr, 1e-12)
+    a_, b_ = (cross[0, 0] + cross[1, 1]) * k, (cross[1, 0] - cross[0, 1]) * k
+    lam = RIDGE * tr / 2
+    num = cross + lam * np.array([[a_, -b_], [b_, a_]])
+    s01 = spread[0, 1]
+    b00, b11 = spread[0, 0] + lam, spread[1, 1] + lam
+    inv = np.array([[b11, -s01], [-s01, b00]]) / (b00 * b11 - s01 * s01)
+    a = num @ inv
     return np.hstack([a, (qm - a @ pm)[:, None]])
+
+
+def _nearest(points: np.ndarray, targets: np.ndarray
+             ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """Brute-force nearest neighbours both ways: the distance and index of each point's nearest
+    target, and of each target's nearest point (first index on ties). The sets here are a few
+    hundred points, where one pass over all pairs is quicker than building a k-d tree."""
+    dd = np.subtract.outer(points[:, 0], targets[:, 0])
+    dy = np.subtract.outer(points[:, 1], targets[:, 1])
+    dd *= dd
+    dy *= dy
+    dd += dy
+    j = dd.argmin(axis=1)
+    i = dd.T.copy().argmin(axis=1)
+    return (np.sqrt(dd[np.arange(len(points)), j]), j,
+            np.sqrt(dd[i, np.arange(len(targets))]), i)
+
+
+def _compiled():
+    """:mod:`.icp_kernel` if numba is loaded already (and compiling), else None.
+
+    The study's process has numba loaded for its 1 kHz kernels, and there the compiled loops
+    make the 270 registrations of a session cheap; a single photo (``tb characters extract``)
+    would spend more on importing numba than it saves, so it runs the numpy functions here.
+    The two differ by float rounding only (tests/characters/test_register.py)."""
+    numba = sys.modules.get("numba")
+    if numba is None or numba.config.DISABLE_JIT:
+        return None
+    from teachingbot_cli.characters import icp_kernel
+
+    return icp_kernel
+
+
+def _points(a) -> np.ndarray:
+    return np.ascontiguousarray(a, dtype=float).reshape(-1, 2)
 
 
 def chamfer(points: np.ndarray, targets: np.ndarray, cap: float = CHAMFER_CAP_PX) -> float:
     """Symmetric mean nearest distance, each distance capped at ``cap`` px (the fit score)."""
-    from scipy.spatial import cKDTree
-
-    d1, _ = cKDTree(targets).query(points)
-    d2, _ = cKDTree(points).query(targets)
+    points, targets = _points(points), _points(targets)
+    kernel = _compiled()
+    if kernel is not None:
+        return float(kernel.chamfer(points, targets, float(cap)))
+    d1, _, d2, _ = _nearest(points, targets)
     return float(0.5 * (np.minimum(d1, cap).mean() + np.minimum(d2, cap).mean()))
 
 
@@ -111,25 +161,30 @@ def icp(points: np.ndarray, targets: np.ndarray, start: np.ndarray,
     Pairs are weighted by the Cauchy weight 1/(1 + (d/c)²), c = ``CAUCHY_PX``: near pairs
     count fully, far ones (a missing or an extra stroke) little but not nothing, so that an
     overhanging stroke end is still drawn in. Both pairing directions get the same total
-    weight.
+    weight. It stops after ``iterations`` or when no entry of the map moves by ``TOLERANCE``.
     """
-    from scipy.spatial import cKDTree
-
-    tree_q = cKDTree(targets)
-    m = np.asarray(start, float).copy()
+    points, targets = _points(points), _points(targets)
+    m = np.array(start, dtype=float).reshape(2, 3)
+    kernel = _compiled()
+    if kernel is not None:
+        m, _ = kernel.icp(points, targets, m, iterations, CAUCHY_PX, RIDGE, TOLERANCE)
+        return _registration(m, points, targets)
     cat = np.concatenate
     for _ in range(iterations):
-        mp = apply(m, points)
-        d1, j1 = tree_q.query(mp)
-        d2, i2 = cKDTree(mp).query(targets)
+        d1, j1, d2, i2 = _nearest(apply(m, points), targets)
         w1 = 1.0 / (1.0 + (d1 / CAUCHY_PX) ** 2) / len(points)
         w2 = 1.0 / (1.0 + (d2 / CAUCHY_PX) ** 2) / len(targets)
         new = _fit(cat((points, points[i2])), cat((targets[j1], targets)), cat((w1, w2)))
-        done = np.abs(new - m).max() < 1e-4
+        delta = np.abs(new - m).max()
         m = new
-        if done:
+        if not np.isfinite(m).all() or delta < TOLERANCE:  # broken down (it stays so), or done
             break
-    return Registration(m, chamfer(apply(m, points), targets), _implausible(m))
+    return _registration(m, points, targets)
+
+
+def _registration(m: np.ndarray, points: np.ndarray, targets: np.ndarray) -> Registration:
+    residual = chamfer(apply(m, points), targets) if np.isfinite(m).all() else np.inf
+    return Registration(m, residual, _implausible(m))
 
 
 def _implausible(m: np.ndarray) -> str:
@@ -182,20 +237,21 @@ def shift_stroke(stroke: np.ndarray, targets: np.ndarray, max_shift_px: float,
     on its own — robust (Cauchy-weighted) nearest-point translation, at most ``max_shift_px``,
     so that it cannot jump onto a parallel stroke further away than that.
     """
-    from scipy.spatial import cKDTree
-
-    pts = np.asarray(stroke, float)
-    dense = pts
-    tree = cKDTree(targets)
+    pts, targets = _points(stroke), _points(targets)
+    kernel = _compiled()
+    if kernel is not None:
+        tx, ty = kernel.shift(pts, targets, float(max_shift_px), float(cauchy_px), iterations,
+                              SHIFT_TOLERANCE)
+        return pts + np.array([tx, ty])
     t = np.zeros(2)
     for _ in range(iterations):
-        d, j = tree.query(dense + t)
+        d, j, _, _ = _nearest(pts + t, targets)
         w = 1.0 / (1.0 + (d / cauchy_px) ** 2)
-        step = (w[:, None] * (targets[j] - (dense + t))).sum(axis=0) / w.sum()
+        step = (w[:, None] * (targets[j] - (pts + t))).sum(axis=0) / w.sum()
         t = t + step
         n = float(np.linalg.norm(t))
         if n > max_shift_px:
             t *= max_shift_px / n
-        if float(np.linalg.norm(step)) < 1e-3:
+        if float(np.linalg.norm(step)) < SHIFT_TOLERANCE:
             break
     return pts + t
