@@ -126,9 +126,12 @@ class SessionManifest(_Model):
     # -- updates -------------------------------------------------------------------------------
 
     def add_writing(self, folder: str | os.PathLike[str], key: str, file: str | os.PathLike[str],
-                    status: str, summary: dict[str, Any] | None = None) -> WritingEntry:
+                    status: str, summary: dict[str, Any] | None = None,
+                    sha256: str | None = None) -> WritingEntry:
         """Hash ``file`` (inside ``folder``) and list it under ``key``; a writing recorded again
-        (e.g. after an interruption) replaces its earlier entry."""
+        (e.g. after an interruption) replaces its earlier entry. ``sha256``: the file's hash if
+        the caller has it already (the recorder hashes what it writes), so the file is not
+        read back."""
         folder = Path(folder)
         path = Path(file) if Path(file).is_absolute() else folder / file
         try:
@@ -140,7 +143,7 @@ class SessionManifest(_Model):
             raise DataError(f"{path}: an unfinished (.partial) file cannot be listed as a "
                             "completed writing")
         entry = WritingEntry(
-            key=key, file=rel, sha256=sha256_file(path), size=path.stat().st_size,
+            key=key, file=rel, sha256=sha256 or sha256_file(path), size=path.stat().st_size,
             status=status, summary=dict(summary or {}), recorded_at=_now(),
         )
         self.writings = [w for w in self.writings if w.key != key] + [entry]
@@ -188,9 +191,11 @@ def new_manifest(*, protocol_name: str, protocol_digest: str, participant_id: st
 def commit_writing(folder: str | os.PathLike[str], manifest: SessionManifest, key: str,
                    file: str | os.PathLike[str], status: str,
                    summary: dict[str, Any] | None = None,
-                   source_snapshot: dict[str, Any] | None = None) -> WritingEntry:
-    """After a writing's file is closed: list it, keep the source's snapshot, save atomically."""
-    entry = manifest.add_writing(folder, key, file, status, summary)
+                   source_snapshot: dict[str, Any] | None = None,
+                   sha256: str | None = None) -> WritingEntry:
+    """After a writing's file is closed: list it, keep the source's snapshot, save atomically
+    (``sha256``: the file's hash, if known, as for :meth:`SessionManifest.add_writing`)."""
+    entry = manifest.add_writing(folder, key, file, status, summary, sha256)
     if source_snapshot is not None:
         manifest.source_snapshot = dict(source_snapshot)
     manifest.save(folder)

@@ -24,6 +24,7 @@ from __future__ import annotations
 
 import base64
 import contextlib
+import hashlib
 import json
 import os
 import platform
@@ -150,7 +151,11 @@ class WritingRecorder:
             raise ValueError(f"compression {compression!r}: use one of {', '.join(comp)}")
         self.partial_path.parent.mkdir(parents=True, exist_ok=True)
         self._file = open(self.partial_path, "wb")  # noqa: SIM115 - closed in close()/abandon()
-        self._writer = Writer(self._file, chunk_size=chunk_size, compression=comp[compression],
+        self._hashed = _HashingWriter(self._file)
+        #: SHA-256 (hex) of the finished file, hashed as it was written (the manifest lists it
+        #: without reading the file back); None until :meth:`close`.
+        self.sha256: str | None = None
+        self._writer = Writer(self._hashed, chunk_size=chunk_size, compression=comp[compression],
                               enable_data_crcs=True)
         self._writer.start(profile="", library=f"teachingbot {__version__}")
         self._schema_ids: dict[str, int] = {}
@@ -503,10 +508,30 @@ class WritingRecorder:
 
     def _finish(self) -> None:
         self._writer.finish()
+        self.sha256 = self._hashed.hash.hexdigest()
         self._file.flush()
         os.fsync(self._file.fileno())
         self._file.close()
         self.closed = True
+
+
+class _HashingWriter:
+    """The recording's file as the MCAP writer sees it: every byte written is also hashed.
+    (The writer only writes and asks for the position; it never seeks.)"""
+
+    def __init__(self, file):
+        self._file = file
+        self.hash = hashlib.sha256()
+
+    def write(self, data) -> int:
+        self.hash.update(data)
+        return self._file.write(data)
+
+    def tell(self) -> int:
+        return self._file.tell()
+
+    def flush(self) -> None:
+        self._file.flush()
 
 
 # ---------------------------------------------------------------------------------------------

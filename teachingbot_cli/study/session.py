@@ -116,6 +116,7 @@ class Session:
         observer: SessionObserver | None = None,
     ):
         self.protocol = protocol
+        self.protocol_digest = protocol.digest()  #: in every writing's file: hashed once
         self.participant = participant
         self.folder = Path(folder)
         self.source = source
@@ -161,7 +162,7 @@ class Session:
             new_manifest,
         )
 
-        digest = self.protocol.digest()
+        digest = self.protocol_digest
         path = self.folder / MANIFEST_NAME
         if path.exists():
             if not self.resume:
@@ -389,7 +390,7 @@ class Session:
                        **(measured.summary() if measured else {"usable": False})}
             rec.close("completed", end_t=captured.duration_s, extra={"measured": summary,
                                                                      "notes": captured.notes})
-        self._commit(key, path, "completed", summary)
+        self._commit(key, path, "completed", summary, rec)
         return WritingOutcome(key, "completed", measured)
 
     def _write_guided(self, ctx, m, key, teaching: Guidance) -> WritingOutcome:
@@ -459,7 +460,7 @@ class Session:
             rec.close(status, stop_reason="" if gw.completed else gw.stop_reason,
                       end_t=float(gw.t[-1]) if n else 0.0,
                       extra={"guided": summary, "timing": reference.timing_summary()})
-        self._commit(key, path, status, summary)
+        self._commit(key, path, status, summary, rec)
         _end_on_arm_fault(robot, key, gw)
         return WritingOutcome(key, status, measured, summary)
 
@@ -495,7 +496,7 @@ class Session:
         meta = WritingMeta(
             participant=self.participant.id, char=ctx.char, method=ctx.method, phase=phase,
             trial=trial, key=key, protocol_name=self.protocol.protocol.name,
-            protocol_digest=self.protocol.digest(), iteration=iteration, guided=guided,
+            protocol_digest=self.protocol_digest, iteration=iteration, guided=guided,
             extra={"level": self.participant.level, "kind": self.participant.kind,
                    "page": self._page_json()},
         )
@@ -514,14 +515,17 @@ class Session:
             rec.event("skip", t=0.0, actor="operator", reason=action.reason)
             rec.close("skipped", stop_reason=action.reason, end_t=0.0)
         self.manifest.add_operator_event("skip", key=key, reason=action.reason)
-        self._commit(key, path, "skipped", {"reason": action.reason, "usable": False})
+        self._commit(key, path, "skipped", {"reason": action.reason, "usable": False}, rec)
         return WritingOutcome(key, "skipped")
 
-    def _commit(self, key: str, path: Path, status: str, summary: dict[str, Any]) -> None:
+    def _commit(self, key: str, path: Path, status: str, summary: dict[str, Any],
+                rec=None) -> None:
+        """List the closed recording ``rec`` (its hash taken as it was written) in the
+        manifest."""
         from teachingbot_cli.record.manifest import commit_writing
 
         commit_writing(self.folder, self.manifest, key, path.name, status, summary,
-                       self.source.snapshot())
+                       self.source.snapshot(), rec.sha256 if rec is not None else None)
         self.progress({"kind": "writing", "participant": self.participant.id, "key": key,
                        "status": status, "done": len(self.manifest.writings)})
 
@@ -561,10 +565,10 @@ class Session:
         path = self.folder / "questionnaire.mcap"
         meta = WritingMeta(participant=self.participant.id, char="", method="", phase="questionnaire",
                            trial=0, key="questionnaire", protocol_name=self.protocol.protocol.name,
-                           protocol_digest=self.protocol.digest())
+                           protocol_digest=self.protocol_digest)
         with self._observed(WritingRecorder(path, meta)) as rec:
             rec.questionnaire(answers, scale=cfg.scale, anchors=cfg.anchors, t=0.0)
-        self._commit("questionnaire", path, "completed", {"answers": answers})
+        self._commit("questionnaire", path, "completed", {"answers": answers}, rec)
         return answers
 
 

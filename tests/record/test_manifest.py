@@ -60,6 +60,21 @@ def test_save_load_round_trip(tmp_path):
     assert mf.check_files(tmp_path, back) == []
 
 
+def test_the_recorders_hash_is_the_files_and_the_manifest_takes_it(tmp_path, monkeypatch):
+    rng = np.random.default_rng(7)
+    s = make_samples(3000, rng, optional=True)  # several chunks
+    meta = WritingMeta("P1-2", "木", "fc", "pretest", 1, "木/pretest/1", "paper", "0123456789ab")
+    path = tmp_path / writing_filename(1, "木/pretest/1")
+    with WritingRecorder(path, meta, chunk_size=1 << 14) as rec:
+        rec.event("writing_start", t=0.0)
+        rec.samples(s.pop("t"), s)
+    assert rec.sha256 == mf.sha256_file(path)
+    monkeypatch.setattr(mf, "sha256_file", lambda p: pytest.fail("the file was read back"))
+    entry = mf.commit_writing(tmp_path, new(), "木/pretest/1", path, "completed",
+                              sha256=rec.sha256)
+    assert entry.sha256 == rec.sha256 and entry.size == path.stat().st_size
+
+
 def test_recording_a_writing_again_replaces_its_entry(tmp_path):
     m = new()
     p = record(tmp_path, 0, "一/pretest/0")
