@@ -11,7 +11,8 @@ repeats, and the best of each is kept.
 Beside them, the same sweep sent to a two-worker cluster that is already running (started
 before the clock, as a lab's cluster would be, reached by its ``tcp://`` address):
 ``dask_running2_s`` and ``dask_running_over_local`` — the executor's throughput without the
-cluster's start and stop, which a sweep of eight short sessions does not amortise.
+cluster's start and stop, which a sweep of eight short sessions does not amortise. That
+cluster's workers have the settings a lab's should have (``executors.WORKER_CONFIG``).
 """
 
 from __future__ import annotations
@@ -64,17 +65,19 @@ def _on_a_running_cluster(sweep, root: Path, repeats: int) -> list[float]:
     """Wall times of the sweep on a two-worker local cluster started beforehand."""
     import os
 
+    import dask
     import distributed
 
+    from teachingbot_cli.study.executors import WORKER_CONFIG
     from teachingbot_cli.study.runner import THREAD_ENV
 
     env = {k: "1" for k in THREAD_ENV}
     if os.environ.get("TB_CHARACTER_DATA"):
         env["TB_CHARACTER_DATA"] = os.environ["TB_CHARACTER_DATA"]
     times = []
-    with distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=True,
-                                  dashboard_address=None, worker_dashboard_address=None,
-                                  env=env, silence_logs=40) as cluster:
+    with dask.config.set(WORKER_CONFIG), distributed.LocalCluster(
+            n_workers=2, threads_per_worker=1, processes=True, dashboard_address=None,
+            worker_dashboard_address=None, env=env, silence_logs=40) as cluster:
         for i in range(repeats):
             out = root / f"running-{i}"
             times.append(round(_timed(sweep, out, scheduler=cluster.scheduler_address), 2))

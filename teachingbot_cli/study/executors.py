@@ -46,6 +46,21 @@ DASK_RETRIES = 2
 scheduler's own re-run, up to its ``allowed-failures``)."""
 
 
+WORKER_CONFIG = {
+    "distributed.worker.profile.enabled": False,
+    "distributed.admin.tick.interval": "1s",
+    "distributed.admin.system-monitor.interval": "5s",
+    "distributed.worker.memory.monitor-interval": "1s",
+}
+"""Dask settings of the local cluster's processes (and recommended for a lab's workers,
+docs/sweeps.md). A session is one long CPU-bound task; by default each worker samples the
+task's stack every 10 ms (the statistical profiler), checks its event loop every 20 ms and
+polls the system every 500 ms, and the nanny polls the worker's memory every 100 ms: on two
+cores that background work took ~4–5 % of a core per worker (thread CPU measured beside the
+task's), a few per cent of a sweep's throughput against ``--jobs 2``. A session needs none of
+it; the memory limit still holds (checked every second)."""
+
+
 def check_scheduler(scheduler: str | None) -> str | None:
     """``None``/``""`` (local processes), ``local``, ``local:N`` or a scheduler address."""
     if not scheduler:
@@ -253,10 +268,13 @@ class DaskCluster:
             env = {k: "1" for k in THREAD_ENV}
             if os.environ.get("TB_CHARACTER_DATA"):
                 env["TB_CHARACTER_DATA"] = os.environ["TB_CHARACTER_DATA"]
-            self.cluster = distributed.LocalCluster(
-                n_workers=n, threads_per_worker=1, processes=True, dashboard_address=None,
-                worker_dashboard_address=None, env=env, silence_logs=40)
-            self.client = distributed.Client(self.cluster)
+            import dask
+
+            with dask.config.set(WORKER_CONFIG):  # the nannies hand it to their workers
+                self.cluster = distributed.LocalCluster(
+                    n_workers=n, threads_per_worker=1, processes=True, dashboard_address=None,
+                    worker_dashboard_address=None, env=env, silence_logs=40)
+                self.client = distributed.Client(self.cluster)
         else:
             try:
                 self.client = distributed.Client(s, timeout=CONNECT_TIMEOUT)
