@@ -7,11 +7,18 @@ neighbours and an SVD for the similarity map. The one here finds neighbours by b
 (ties to the lowest index, where the k-d tree picks any) and writes the 2×2 fit in closed
 form, so the two differ by float rounding and by how exact ties are broken. Exact ties happen
 at the identity start (waypoints on pixel centres, halfway between two skeleton pixels); the
-other tie changes the pairs of one iteration, which the following iterations carry on as a
-difference of hundredths of a pixel. Stated tolerance: every registered waypoint within
-``TIE_PX`` of the reference's, the capped chamfer within ``TIE_PX``/10 px, the same plausibility
-verdict and the same start chosen; a stroke's shift within 1e-4 px. Compiled and numpy loops
-(the same pairs, sums in another order): within 1e-9 px.
+other tie changes the pairs of one iteration, which the following iterations usually carry on
+as a difference of hundredths of a pixel. Stated tolerance, held here on the study characters:
+every registered waypoint within ``TIE_PX`` of the reference's, the capped chamfer within
+``TIE_PX``/10 px, the same plausibility verdict and the same start chosen; a stroke's shift
+within 1e-4 px. Compiled and numpy loops (the same pairs, sums in another order): within
+1e-9 px.
+
+Measured beyond that on the 15 simulated participants of the paper protocol (4050
+registrations): one tie sent one identity-started fit to another local optimum 1.0 px away with
+a chamfer 0.012 px lower, so that writing (P0-4's second 大 pre-test) took the other start; its
+stroke statuses stayed, two match scores moved by 0.006 and 0.015. Every other file of the
+study was byte for byte the same, and so was every figure of ``tb analyze`` (results.json equal).
 """
 
 from __future__ import annotations
