@@ -4,7 +4,8 @@
   a fresh process with one BLAS thread, as ``tb session run`` would run it (goal ≤ 15 s), with
   the share of the simulated time (guided writings) and the real-time factor of the whole
   session; the best of ``repeats`` runs (the machine's load moves single runs by ±2 s), each
-  run's time listed. ``quick`` runs the quick protocol instead, once. A fresh process matters:
+  run's time listed, and the CPU time of each (this process's; on a shared machine the wall
+  time also holds the waits for the other processes' turns). ``quick`` runs the quick protocol instead, once. A fresh process matters:
   run after the other benchmarks in their process, the same session took ~10 % longer.
 - ``fifteen_participants_jobs2_s``: the wall time of the cached 15-participant paper study
   (``_paper_study``) made with two worker processes (goal ≤ 300 s) — measured when the cache was
@@ -38,7 +39,8 @@ def _one_fresh(protocol: str, repeats: int) -> dict[str, Any]:
         with ProcessPoolExecutor(max_workers=1, mp_context=mp.get_context("spawn")) as pool:
             runs.append(pool.submit(_one, protocol).result())
     best = min(runs, key=lambda r: r["one_participant_s"])
-    return {**best, "one_participant_runs_s": [r["one_participant_s"] for r in runs]}
+    return {**best, "one_participant_runs_s": [r["one_participant_s"] for r in runs],
+            "one_participant_runs_cpu_s": [r["one_participant_cpu_s"] for r in runs]}
 
 
 def _one(protocol: str) -> dict[str, Any]:
@@ -49,15 +51,16 @@ def _one(protocol: str) -> dict[str, Any]:
     with tempfile.TemporaryDirectory() as tmp:
         jobs = plan_jobs(PROTOCOLS_DIR / f"{protocol}.toml", [PARTICIPANTS_DIR / "P1-1.toml"], tmp,
                          resume=False, robot="sim", capture=None, factory=FACTORY)
-        t0 = time.perf_counter()
+        t0, c0 = time.perf_counter(), time.process_time()
         result = run_session(jobs[0])
-        wall = time.perf_counter() - t0
+        wall, cpu = time.perf_counter() - t0, time.process_time() - c0
         manifest = json.loads((result.folder / "manifest.json").read_text(encoding="utf-8"))
     guided = [w["summary"] for w in manifest["writings"] if "ticks" in w["summary"]]
     simulated_s = sum(g["ticks"] for g in guided) / 1000.0
     return {
         "protocol": protocol,
         "one_participant_s": round(wall, 2),
+        "one_participant_cpu_s": round(cpu, 2),
         "one_participant_goal_s": ONE_TARGET_S,
         "writings": len(manifest["writings"]),
         "guided_writings": len(guided),
