@@ -12,6 +12,9 @@ from teachingbot_cli.characters.distort import Distortion, photograph
 from teachingbot_cli.characters.segment import extract_writing, to_grey
 from teachingbot_cli.errors import DataError
 
+STUDY = "一乙丨二十人大口山王木日田白目"
+STROKES = dict(zip(STUDY, (1, 1, 1, 2, 2, 2, 3, 3, 3, 4, 4, 4, 5, 5, 5), strict=True))
+
 
 def _within(writing, truth_strokes, limit_px=4.0):
     """Per stroke: True if found/doubtful and within ``limit_px`` DTW per step of the truth."""
@@ -41,49 +44,52 @@ def test_distorted_renders_are_segmented_within_4px(refs):
     assert found / total >= 0.95
 
 
-def test_an_undistorted_render_gives_back_the_reference(refs):
-    for c, ref in refs.items():
-        writing = extract_writing(ref.image, ref)
-        assert writing.ok, (c, writing.statuses)
-        for w, r in zip(writing.waypoints, ref.waypoints, strict=True):
-            assert dtw.align(w, r).mean_step < 1.0, c
+@pytest.mark.parametrize("c", STUDY)
+def test_an_undistorted_render_gives_back_the_reference(refs, c):
+    ref = refs[c]
+    writing = extract_writing(ref.image, ref)
+    assert writing.ok, (c, writing.statuses)
+    for w, r in zip(writing.waypoints, ref.waypoints, strict=True):
+        assert dtw.align(w, r).mean_step < 1.0, c
 
 
-def test_an_erased_stroke_is_flagged(refs):
-    rng = np.random.default_rng(5)
-    for c, ref in refs.items():
-        if ref.n_strokes < 2:
-            continue
-        for erased in range(ref.n_strokes):
-            d = Distortion.random(rng, 128)
-            keep = [k for k in range(ref.n_strokes) if k != erased]
-            writing = extract_writing(d.render(ref.data, keep), ref)
-            assert not writing.ok, (c, erased)
-            assert writing.statuses[erased].status != "found", (c, erased)
-            assert writing.statuses[erased].reason, (c, erased)
-            if writing.statuses[erased].status == "missing":
-                assert np.isnan(writing.waypoints[erased]).all()
+ERASED = [(c, k) for c in STUDY for k in range(STROKES[c]) if STROKES[c] >= 2]
 
 
-def test_an_extra_stroke_is_flagged(refs):
+@pytest.mark.parametrize("c, erased", ERASED)
+def test_an_erased_stroke_is_flagged(refs, c, erased):
+    ref = refs[c]
+    assert ref.n_strokes == STROKES[c]
+    rng = np.random.default_rng((5, STUDY.index(c), erased))
+    d = Distortion.random(rng, 128)
+    keep = [k for k in range(ref.n_strokes) if k != erased]
+    writing = extract_writing(d.render(ref.data, keep), ref)
+    assert not writing.ok, (c, erased)
+    assert writing.statuses[erased].status != "found", (c, erased)
+    assert writing.statuses[erased].reason, (c, erased)
+    if writing.statuses[erased].status == "missing":
+        assert np.isnan(writing.waypoints[erased]).all()
+
+
+@pytest.mark.parametrize("c", ["十", "口", "大", "木", "目"])
+def test_an_extra_stroke_is_flagged(refs, c):
     """A stroke that is not in the character: a bar across an empty part of the box."""
-    for c in ("十", "口", "大", "木", "目"):
-        ref = refs[c]
-        img = ref.image.copy()
-        ink = img < 128
-        # the emptiest 40×12 px strip of the box gets a bar
-        best, where = None, None
-        for v in range(8, 116, 4):
-            for u in range(4, 84, 4):
-                n = ink[v:v + 12, u:u + 44].sum()
-                if best is None or n < best:
-                    best, where = n, (u, v)
-        u, v = where
-        cv2.line(img, (u + 2, v + 6), (u + 42, v + 4), 0, 6, cv2.LINE_AA)
-        writing = extract_writing(img, ref)
-        assert not writing.ok, c
-        assert writing.issues, c
-        assert any(s.status != "found" for s in writing.statuses), c
+    ref = refs[c]
+    img = ref.image.copy()
+    ink = img < 128
+    # the emptiest 40×12 px strip of the box gets a bar
+    best, where = None, None
+    for v in range(8, 116, 4):
+        for u in range(4, 84, 4):
+            n = ink[v:v + 12, u:u + 44].sum()
+            if best is None or n < best:
+                best, where = n, (u, v)
+    u, v = where
+    cv2.line(img, (u + 2, v + 6), (u + 42, v + 4), 0, 6, cv2.LINE_AA)
+    writing = extract_writing(img, ref)
+    assert not writing.ok, c
+    assert writing.issues, c
+    assert any(s.status != "found" for s in writing.statuses), c
 
 
 def test_a_photo_with_uneven_light_is_normalised_by_its_ink_box(refs):
@@ -130,41 +136,52 @@ def test_otsu_for_an_evenly_lit_scan_and_adaptive_needed_for_a_gradient(refs):
     assert writing.ok, writing.statuses
 
 
-def test_bit_depths_and_channels_give_the_same_writing(refs):
+@pytest.fixture(scope="module")
+def grey_writing(refs):
+    """A distorted 木 as an 8-bit grey image and its writing."""
     ref = refs["木"]
-    rng = np.random.default_rng(8)
-    grey = Distortion.random(rng, 128).render(ref.data)
-    base = extract_writing(grey, ref)
+    grey = Distortion.random(np.random.default_rng(8), 128).render(ref.data)
+    return grey, extract_writing(grey, ref)
+
+
+def _bgra_3x(grey):
     big = cv2.resize(grey, (384, 384), interpolation=cv2.INTER_CUBIC)
     bgra = np.dstack([big, big, big, np.full_like(big, 255)])
     bgra[..., 3] = 255 - big  # ink opaque, paper transparent
     bgra[..., :3] = 0  # colour under transparent pixels must not matter
-    variants = {
-        "uint16": (grey.astype(np.uint16) * 257),
-        "bgr": np.dstack([grey, grey, grey]),
-        "grey+1": grey[..., None],
-        "float": grey / 255.0,
-        "bgra 3x": bgra,
-    }
-    for name, img in variants.items():
-        w = extract_writing(img, ref)
-        assert w.ok, name
-        for a, b in zip(w.waypoints, base.waypoints, strict=True):
-            assert dtw.align(a, b).mean_step < 0.6, name
+    return bgra
 
 
-def test_thin_pen_lines_on_a_large_scan_are_found(refs):
+VARIANTS = {
+    "uint16": lambda g: g.astype(np.uint16) * 257,
+    "bgr": lambda g: np.dstack([g, g, g]),
+    "grey+1": lambda g: g[..., None],
+    "float": lambda g: g / 255.0,
+    "bgra 3x": _bgra_3x,
+}
+
+
+@pytest.mark.parametrize("name", VARIANTS)
+def test_bit_depths_and_channels_give_the_same_writing(refs, grey_writing, name):
+    grey, base = grey_writing
+    w = extract_writing(VARIANTS[name](grey), refs["木"])
+    assert w.ok, name
+    for a, b in zip(w.waypoints, base.waypoints, strict=True):
+        assert dtw.align(a, b).mean_step < 0.6, name
+
+
+@pytest.mark.parametrize("c", ["乙", "口", "田"])
+def test_thin_pen_lines_on_a_large_scan_are_found(refs, c):
     """A 2048 px scan of a ball-pen writing (4 px lines = 0.25 px at 128) is thickened before
     down-sampling, not lost."""
-    for c in ("乙", "口", "田"):
-        ref = refs[c]
-        img = np.full((2048, 2048), 255, np.uint8)
-        for m in ref.medians_px:
-            pts = np.round((m * 16 - 0.5) * 16).astype(np.int32)
-            cv2.polylines(img, [pts.reshape(-1, 1, 2)], False, 0, 4, cv2.LINE_AA, shift=4)
-        writing = extract_writing(img, ref)
-        assert writing.ok, (c, writing.statuses)
-        assert all(_within(writing, list(ref.medians_px), 1.5)), c
+    ref = refs[c]
+    img = np.full((2048, 2048), 255, np.uint8)
+    for m in ref.medians_px:
+        pts = np.round((m * 16 - 0.5) * 16).astype(np.int32)
+        cv2.polylines(img, [pts.reshape(-1, 1, 2)], False, 0, 4, cv2.LINE_AA, shift=4)
+    writing = extract_writing(img, ref)
+    assert writing.ok, (c, writing.statuses)
+    assert all(_within(writing, list(ref.medians_px), 1.5)), c
 
 
 def _blank_pages():
