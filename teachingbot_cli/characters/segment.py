@@ -109,6 +109,10 @@ def image_header(path: str | os.PathLike[str]) -> tuple[str, int, int] | None:
                 return str(im.format), int(im.size[0]), int(im.size[1])
     except (UnidentifiedImageError, SyntaxError, ValueError, struct.error, EOFError):
         return None
+    except OSError as e:
+        if e.errno is None:  # Pillow's own complaint ("Truncated File Read"), not the system's
+            return None
+        raise
     finally:
         Image.MAX_IMAGE_PIXELS = saved
 

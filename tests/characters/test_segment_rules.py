@@ -5,9 +5,12 @@ writing or less, so that they run in a few seconds together (and a mutation run 
 
 from __future__ import annotations
 
+import errno
+
 import cv2
 import numpy as np
 import pytest
+from PIL import Image
 
 from teachingbot_cli import dtw
 from teachingbot_cli.characters import segment
@@ -17,6 +20,7 @@ from teachingbot_cli.characters.segment import (
     extract_writing,
     to_grey,
 )
+from teachingbot_cli.errors import DataError
 
 CFG = SegmentationConfig()
 
@@ -159,3 +163,140 @@ def test_thin_pen_lines_on_a_large_scan_are_thickened_before_down_sampling(refs)
     assert w.ok, w.statuses
     for got, median in zip(w.waypoints, ref.medians_px, strict=True):
         assert mean_step(got, median) < 1.5
+
+
+# --------------------------------------------------------------------- reading a file
+
+def _png(width: int, height: int) -> bytes:
+    """A white grey PNG of width × height pixels (few rows: it is written whole)."""
+    import struct
+    import zlib
+
+    def chunk(kind: bytes, data: bytes) -> bytes:
+        return (struct.pack(">I", len(data)) + kind + data
+                + struct.pack(">I", zlib.crc32(kind + data)))
+
+    ihdr = struct.pack(">IIBBBBB", width, height, 8, 0, 0, 0, 0)
+    return (b"\x89PNG\r\n\x1a\n" + chunk(b"IHDR", ihdr)
+            + chunk(b"IDAT", zlib.compress((b"\x00" + b"\xff" * width) * height)) + chunk(b"IEND", b""))
+
+
+def _encoded(image: np.ndarray, ext: str = ".png") -> bytes:
+    ok, buf = cv2.imencode(ext, image)
+    assert ok
+    return buf.tobytes()
+
+
+def test_an_image_is_read_as_stored(tmp_path):
+    """16-bit depth and the alpha channel are kept (the caller composites and scales)."""
+    bgra = np.zeros((20, 30, 4), np.uint16)
+    bgra[..., 0] = 1000
+    bgra[..., 3] = 65535
+    bgra[5, 7] = (1, 2, 3, 4)
+    path = tmp_path / "deep.png"
+    path.write_bytes(_encoded(bgra))
+    got = segment.read_image(path)
+    assert got.dtype == np.uint16 and got.shape == (20, 30, 4)
+    np.testing.assert_array_equal(got, bgra)
+    one = tmp_path / "one.png"
+    one.write_bytes(_encoded(np.zeros((1, 1), np.uint8)))
+    assert segment.read_image(one).shape == (1, 1)
+
+
+def test_reading_leaves_opencv_s_log_level_and_pillow_s_bound_as_they_were(tmp_path):
+    log = cv2.utils.logging
+    before = log.getLogLevel()
+    bound = Image.MAX_IMAGE_PIXELS
+    good, bad = tmp_path / "good.png", tmp_path / "bad.png"
+    good.write_bytes(_encoded(np.full((16, 16), 200, np.uint8)))
+    bad.write_bytes(_encoded(np.full((64, 64), 200, np.uint8))[:60])  # header, no pixels
+    try:
+        log.setLogLevel(log.LOG_LEVEL_ERROR)
+        segment.read_image(good)
+        assert log.getLogLevel() == log.LOG_LEVEL_ERROR
+        with pytest.raises(DataError):
+            segment.read_image(bad)
+        assert log.getLogLevel() == log.LOG_LEVEL_ERROR
+    finally:
+        log.setLogLevel(before)
+    assert segment.image_header(good) == ("PNG", 16, 16)
+    assert Image.MAX_IMAGE_PIXELS == bound
+
+
+def _message(path, **kw) -> str:
+    with pytest.raises(DataError) as e:
+        segment.read_image(path, **kw)
+    return str(e.value)
+
+
+DECODE = "cannot be decoded (expected PNG, JPEG, TIFF, BMP, …)"
+
+
+def test_files_that_are_no_image_are_named_and_said_why(tmp_path):
+    missing = tmp_path / "nothing.png"
+    assert _message(missing) == f"{missing}: file not found"
+    assert _message(tmp_path) == f"{tmp_path}: is a directory, expected an image file"
+    empty = tmp_path / "empty.png"
+    empty.write_bytes(b"")
+    assert _message(empty) == (f"{empty}: the file is empty, expected an image "
+                               "(PNG, JPEG, TIFF, …)")
+    text = tmp_path / "notes.txt"
+    text.write_text("not a picture")
+    assert _message(text) == f"{text}: not an image file: {DECODE}"
+    broken = tmp_path / "BROKEN.PNG"  # an image's suffix, any case: a damaged image
+    broken.write_bytes(b"\x89PNG\r\n\x1a\n garbage")
+    assert _message(broken) == f"{broken}: a corrupt or truncated image: {DECODE}"
+    # a header Pillow reads, pixel data OpenCV cannot decode
+    data = _encoded(np.full((64, 64), 200, np.uint8))[:60]
+    cut = tmp_path / "cut.jpeg.png"
+    cut.write_bytes(data)
+    assert _message(cut) == f"{cut}: a corrupt or truncated image: {DECODE}"
+    cut_other = tmp_path / "cut.bin"
+    cut_other.write_bytes(data)
+    assert _message(cut_other) == f"{cut_other}: not an image file: {DECODE}"
+
+
+def test_a_decoder_failure_is_a_one_line_error(tmp_path, monkeypatch):
+    path = tmp_path / "x.png"
+    path.write_bytes(_encoded(np.full((16, 16), 200, np.uint8)))
+
+    def fail(*_a, **_k):
+        raise cv2.error("decoder failed")
+
+    monkeypatch.setattr(cv2, "imdecode", fail)
+    assert _message(path) == f"{path}: a corrupt or truncated image: {DECODE}"
+
+
+@pytest.mark.parametrize("where", ["size", "read"])
+def test_an_unreadable_file_says_so(tmp_path, monkeypatch, where):
+    path = tmp_path / "locked.png"
+    path.write_bytes(_encoded(np.full((16, 16), 200, np.uint8)))
+
+    def refuse(*_a, **_k):
+        raise OSError(errno.EACCES, "Permission denied")
+
+    if where == "size":
+        monkeypatch.setattr(segment.os.path, "getsize", refuse)
+    else:
+        monkeypatch.setattr(np, "fromfile", refuse)
+    assert _message(path) == f"{path}: cannot be read (Permission denied)"
+
+
+def test_the_size_bounds_are_inclusive_and_their_figures_rounded(tmp_path):
+    """A file of exactly ``max_bytes`` and a picture of exactly ``max_pixels`` are read; one
+    byte or pixel more is refused with the sizes in MB / megapixels (10⁶), rounded."""
+    path = tmp_path / "big.png"
+    with open(path, "wb") as f:
+        f.write(_encoded(np.full((4, 4), 200, np.uint8)))
+        f.truncate(3_500_001)
+    assert segment.read_image(path, max_bytes=3_500_001).shape == (4, 4)
+    assert _message(path, max_bytes=2_500_001) == (
+        f"{path}: the file has 4 MB, more than the 3 MB an image may have: save it "
+        "compressed (PNG or JPEG) or scaled down")
+    wide = tmp_path / "wide.png"
+    wide.write_bytes(_png(833_334, 3))  # 2.500002 megapixels
+    assert segment.read_image(wide, max_pixels=2_500_002).shape == (3, 833_334)
+    assert _message(wide, max_pixels=1_500_001) == (
+        f"{wide}: the PNG declares 833334 × 3 pixels (3 megapixels), more than the 2 "
+        "megapixels an image may have: scale it down (the character box needs only a few "
+        "hundred pixels a side)")
