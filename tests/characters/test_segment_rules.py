@@ -13,13 +13,15 @@ import pytest
 from PIL import Image
 
 from teachingbot_cli import dtw
-from teachingbot_cli.characters import segment
+from teachingbot_cli.characters import segment, skeleton
 from teachingbot_cli.characters.config import SegmentationConfig
 from teachingbot_cli.characters.segment import (
+    ExtractedWriting,
     StrokeStatus,
     extract_writing,
     to_grey,
 )
+from teachingbot_cli.characters.types import Waypoints
 from teachingbot_cli.errors import DataError
 
 CFG = SegmentationConfig()
@@ -300,3 +302,338 @@ def test_the_size_bounds_are_inclusive_and_their_figures_rounded(tmp_path):
         f"{wide}: the PNG declares 833334 × 3 pixels (3 megapixels), more than the 2 "
         "megapixels an image may have: scale it down (the character box needs only a few "
         "hundred pixels a side)")
+
+
+# --------------------------------------------------------------------- grey levels
+
+def test_grey_levels_of_every_supported_type_and_layout():
+    u8 = np.array([[0, 51, 255]] * 8 * 3, np.uint8).reshape(8, 9)
+    np.testing.assert_allclose(to_grey(u8), u8 / 255.0, atol=1e-6)
+    u16 = (u8.astype(np.uint16) * 257)
+    np.testing.assert_allclose(to_grey(u16), u8 / 255.0, atol=1e-6)
+    np.testing.assert_array_equal(to_grey(u8 > 100), (u8 > 100).astype(np.float32))
+    f = u8 / 255.0
+    np.testing.assert_allclose(to_grey(f), f, atol=1e-6)
+    np.testing.assert_allclose(to_grey(u8[..., None]), u8 / 255.0, atol=1e-6)
+    # BGR: ITU-R 601 luma, blue weighing least
+    bgr = np.zeros((8, 8, 3), np.uint8)
+    bgr[0, :, 0] = 255
+    bgr[1, :, 1] = 255
+    bgr[2, :, 2] = 255
+    g = to_grey(bgr)
+    np.testing.assert_allclose(g[:3, 0], [0.114, 0.587, 0.299], atol=1e-6)
+    # BGRA and grey + alpha: transparent is paper, half transparent is halfway to it
+    bgra = np.zeros((8, 8, 4), np.uint8)
+    bgra[..., 3] = [[0, 255, 128, 255, 0, 255, 0, 255]] * 8
+    np.testing.assert_allclose(to_grey(bgra)[0, :3], [1.0, 0.0, 1 - 128 / 255], atol=1e-6)
+    ga = np.zeros((8, 8, 2), np.uint8)
+    ga[..., 0] = 100
+    ga[..., 1] = [[0, 255, 51, 255, 0, 255, 0, 255]] * 8
+    np.testing.assert_allclose(to_grey(ga)[0, :3],
+                               [1.0, 100 / 255, 0.2 * 100 / 255 + 0.8], atol=1e-6)
+    out = to_grey(np.asfortranarray(u8))
+    assert out.dtype == np.float32 and out.flags.c_contiguous and out.shape == (8, 9)
+
+
+@pytest.mark.parametrize("image, message", [
+    (np.zeros(64, np.uint8), "an image must be H×W or H×W×C, got shape (64,)"),
+    (np.zeros((0, 9), np.uint8), "an image must be H×W or H×W×C, got shape (0, 9)"),
+    (np.zeros((2, 8, 8, 1), np.uint8), "an image must be H×W or H×W×C, got shape (2, 8, 8, 1)"),
+    (np.full((8, 8), np.nan), "a float image must hold values in [0, 1]"),
+    (np.full((8, 8), -0.1), "a float image must hold values in [0, 1]"),
+    (np.full((8, 8), 1.1), "a float image must hold values in [0, 1]"),
+    (np.zeros((8, 8), np.int32), "unsupported image type int32: use 8- or 16-bit images"),
+    (np.zeros((8, 8, 5), np.uint8), "an image with 5 channels is not grey, BGR or BGRA"),
+    (np.zeros((7, 100), np.uint8), "the image is 100×7 pixels: too small to hold a character"),
+    (np.zeros((100, 7), np.uint8), "the image is 7×100 pixels: too small to hold a character"),
+])
+def test_images_to_grey_refuses_say_what(image, message):
+    with pytest.raises(DataError) as e:
+        to_grey(image)
+    assert str(e.value) == message
+
+
+def test_float_images_at_the_ends_of_the_range_and_the_smallest_side_are_accepted():
+    assert to_grey(np.zeros((8, 8))).max() == 0.0
+    assert to_grey(np.ones((8, 8))).min() == 1.0
+    assert to_grey(np.zeros((8, 8), np.uint8)).shape == (8, 8)
+
+
+# --------------------------------------------------------------------- results
+
+def _writing(statuses, issues=(), no_ink=False, homography=None, unexplained=0.0):
+    strokes = tuple(np.full((3, 2), np.nan) if s.status == "missing"
+                    else np.array([[1.0, 2.0], [3.123456, 4.0], [5.0, 6.0]]) for s in statuses)
+    third = np.array([[1 / 3, 0.0, 2.0], [0.0, 1 / 3, -1.0]])
+    return ExtractedWriting("口", Waypoints(strokes, "px"), tuple(statuses),
+                            np.zeros((8, 8), np.uint8), "ink", "adaptive", third, np.eye(2, 3),
+                            unexplained, tuple(issues), no_ink, homography, {"sheet": 1})
+
+
+def test_a_writing_as_json_holds_every_field_rounded():
+    w = _writing([StrokeStatus("found", 0.987654), StrokeStatus("doubtful", 0.123456, "why"),
+                  StrokeStatus("missing", 0.0, "gone")], issues=["extra"], unexplained=12.3456)
+    assert w.as_dict() == {
+        "char": "口", "status": "incomplete", "ok": False, "frame": "ink",
+        "binarisation": "adaptive",
+        "pixel_to_box": [[0.333333333, 0.0, 2.0], [0.0, 0.333333333, -1.0], [0.0, 0.0, 1.0]],
+        "detection": {"sheet": 1}, "unexplained_px": 12.35, "issues": ["extra"],
+        "strokes": [
+            {"status": "found", "score": 0.9877, "reason": "", "n_waypoints": 3,
+             "waypoints_px": [[1.0, 2.0], [3.123, 4.0], [5.0, 6.0]]},
+            {"status": "doubtful", "score": 0.1235, "reason": "why", "n_waypoints": 3,
+             "waypoints_px": [[1.0, 2.0], [3.123, 4.0], [5.0, 6.0]]},
+            {"status": "missing", "score": 0.0, "reason": "gone", "n_waypoints": 3,
+             "waypoints_px": None},
+        ],
+    }
+
+
+def test_a_writing_s_status():
+    found, doubtful = StrokeStatus("found", 1.0), StrokeStatus("doubtful", 0.5, "x")
+    missing = StrokeStatus("missing", 0.0, "x")
+    assert _writing([found, found]).status == "ok" and _writing([found, found]).ok
+    assert _writing([found, doubtful]).status == "doubtful"
+    assert _writing([found, doubtful, missing]).status == "incomplete"
+    issue = _writing([found, found], issues=["extra ink"])
+    assert issue.status == "doubtful" and not issue.ok
+    blank = _writing([found], no_ink=True)
+    assert blank.status == "no_ink" and not blank.ok
+    h = np.array([[2.0, 0, 1], [0, 2.0, 1], [0.001, 0, 1]])
+    np.testing.assert_array_equal(_writing([found], homography=h).pixel_to_box, h)
+
+
+def test_a_page_without_writing_has_every_stroke_missing_and_says_why(refs):
+    ref = refs["口"]
+    h = np.diag([2.0, 2.0, 1.0])
+    w = segment.no_ink_writing(ref, "ink", "nothing here", {"sheet": "A"}, h)
+    reason = ("no ink: nothing here; if the participant wrote, retake the picture with the "
+              "writing dark and in view, otherwise record the writing as not done")
+    assert w.char == "口" and w.frame == "ink" and w.binarisation == "none"
+    assert w.statuses == (StrokeStatus("missing", 0.0, reason),) * 3
+    assert w.issues == (reason,) and w.no_ink and w.unexplained_px == 0.0
+    assert w.waypoints.unit == "px" and w.waypoints.counts == ref.counts
+    assert all(np.isnan(s).all() and s.dtype == float for s in w.waypoints)
+    np.testing.assert_array_equal(w.transform, np.eye(2, 3))
+    np.testing.assert_array_equal(w.registration, np.eye(2, 3))
+    assert w.normalised_image.dtype == np.uint8 and w.normalised_image.shape == (128, 128)
+    assert (w.normalised_image == 255).all()
+    assert w.pixel_to_box is h and w.detection == {"sheet": "A"}
+    plain = segment.no_ink_writing(ref, "box", "x")
+    assert plain.detection == {} and plain.homography is None
+    np.testing.assert_array_equal(plain.pixel_to_box, np.eye(3))
+    assert plain.as_dict()["strokes"][0]["waypoints_px"] is None
+
+
+# --------------------------------------------------------------------- dry-pen gaps
+
+def _graph(pixels, shape=(48, 64)):
+    img = np.zeros(shape, bool)
+    for r, c in pixels:
+        img[r, c] = True
+    return skeleton.skeleton_graph(img)
+
+
+def _row(r, c0, c1):
+    return [(r, c) for c in range(c0, c1 + 1)]
+
+
+def _node(graph, r, c):
+    return int(np.flatnonzero((graph.rc[:, 0] == r) & (graph.rc[:, 1] == c))[0])
+
+
+def _added(before, after):
+    """The edges a bridging added: {(i, j): length} with i < j."""
+    extra = (after.adjacency - before.adjacency).tocoo()
+    return {(int(i), int(j)): float(w) for i, j, w in zip(extra.row, extra.col, extra.data,
+                                                          strict=True) if i < j and w}
+
+
+def test_facing_ends_across_a_gap_are_joined_by_an_edge_of_twice_its_length():
+    g = _graph(_row(20, 10, 29) + _row(20, 37, 55))  # an 8 px gap between cols 29 and 37
+    pair = tuple(sorted((_node(g, 20, 29), _node(g, 20, 37))))
+    for max_px in (8.0, 10.0):
+        b = segment.bridge_gaps(g, max_px)
+        assert _added(g, b) == {pair: 2 * 8.0}
+        assert (b.adjacency != b.adjacency.T).nnz == 0
+        np.testing.assert_array_equal(b.rc, g.rc)
+        assert b.shape == g.shape
+    assert _added(g, segment.bridge_gaps(g, 7.9)) == {}
+
+
+def test_a_gap_is_bridged_to_the_nearest_node_the_end_faces():
+    """From the end at (20, 29), heading +u: a pixel 45° off (nearer) and one 27° off."""
+    g = _graph(_row(20, 10, 29) + [(24, 33), (23, 35)])
+    end, off45, off27 = _node(g, 20, 29), _node(g, 24, 33), _node(g, 23, 35)
+    assert _added(g, segment.bridge_gaps(g, 10.0)) == {
+        (min(end, off27), max(end, off27)): pytest.approx(2 * np.hypot(6, 3))}
+    assert _added(g, segment.bridge_gaps(g, 10.0, max_turn_deg=50.0)) == {
+        (min(end, off45), max(end, off45)): pytest.approx(2 * np.hypot(4, 4))}
+    assert _added(g, segment.bridge_gaps(g, 6.0, max_turn_deg=50.0)) == {
+        (min(end, off45), max(end, off45)): pytest.approx(2 * np.hypot(4, 4))}
+    assert _added(g, segment.bridge_gaps(g, 5.0, max_turn_deg=50.0)) == {}
+
+
+def test_an_end_facing_its_own_stroke_is_not_bridged():
+    """A hook whose end points back at its own top bar, 12 px away: one piece, no gap."""
+    hook = (_row(10, 10, 40) + [(r, 10) for r in range(11, 31)] + _row(30, 11, 40)
+            + [(r, 40) for r in range(22, 30)])
+    g = _graph(hook)
+    assert _added(g, segment.bridge_gaps(g, 16.0)) == {}
+
+
+def test_graphs_without_gaps_to_bridge_come_back_unchanged():
+    single = _graph([(5, 5)])
+    assert segment.bridge_gaps(single, 10.0) is single
+    ring = _graph([(10, 10), (10, 11), (10, 12), (11, 13), (12, 12), (12, 11), (12, 10),
+                   (11, 9)])
+    assert segment.bridge_gaps(ring, 10.0) is ring
+    lone = _graph(_row(20, 10, 29))
+    assert _added(lone, segment.bridge_gaps(lone, 30.0)) == {}
+
+
+def test_the_facing_cone_is_35_degrees_wide_and_includes_straight_ahead():
+    g = _graph(_row(20, 10, 29) + [(25, 36)])  # 35.5° off the end's heading
+    assert _added(g, segment.bridge_gaps(g, 10.0)) == {}
+    assert len(_added(g, segment.bridge_gaps(g, 10.0, max_turn_deg=36.0))) == 1
+    line = _graph(_row(20, 10, 29) + [(20, 37)])
+    assert len(_added(line, segment.bridge_gaps(line, 10.0, max_turn_deg=0.0))) == 1
+
+
+def test_the_end_s_heading_is_taken_over_its_last_4_px():
+    """A stroke rising diagonally, then running level for its last 4 (or 3) px, and a pixel
+    34° below its level heading: from a level last 4 px it is in the 35° cone; a heading
+    taken over more of the stroke (or, with 3 level px, over 4 px) tilts up and misses it."""
+    rise = [(30 - i, 10 + i) for i in range(9)]  # (30, 10) … (22, 18)
+    four = _graph(rise + [(22, 19), (22, 20), (22, 21), (22, 22), (26, 28)])
+    assert len(_added(four, segment.bridge_gaps(four, 10.0))) == 1
+    three = _graph(rise + [(22, 19), (22, 20), (22, 21), (26, 27)])
+    assert _added(three, segment.bridge_gaps(three, 10.0)) == {}
+
+
+def test_short_pieces_single_ends_and_the_first_node_are_bridged_too():
+    short = _graph([(20, 11), (20, 12)] + _row(20, 17, 30))  # a 2 px dash before a stroke
+    assert len(_added(short, segment.bridge_gaps(short, 6.0))) == 1
+    # a loop with a tail: one free end only
+    ring = [(10, 10), (10, 11), (10, 12), (11, 13), (12, 12), (12, 11), (12, 10), (11, 9)]
+    tailed = _graph(ring + _row(11, 14, 20) + [(11, 25)])
+    assert len(_added(tailed, segment.bridge_gaps(tailed, 6.0))) == 1
+    # the end is node 0 (the first pixel in row order), the pixel it faces comes later
+    first = _graph(_row(10, 10, 29) + [(12, 4)])
+    assert _node(first, 10, 10) == 0
+    assert _added(first, segment.bridge_gaps(first, 8.0)) == {
+        (0, _node(first, 12, 4)): pytest.approx(2 * np.hypot(6, 2))}
+
+
+# --------------------------------------------------------------------- binarising, normalising
+
+def _bars(shape=(128, 128), ink=0, paper=255, width=6):
+    img = np.full(shape, paper, np.uint8)
+    for v in (30, 60, 90):
+        img[v:v + width, 20:108] = ink
+    return img
+
+
+def test_an_evenly_lit_page_is_thresholded_by_otsu_with_its_contrast():
+    img = _bars(ink=51, paper=230)
+    b = segment.binarise_ink(to_grey(img), CFG)
+    assert b.method == "otsu"
+    np.testing.assert_array_equal(b.ink, img < 128)
+    assert b.contrast == pytest.approx(1 - 51 / 230, abs=0.01)
+    assert b.lighting_spread == pytest.approx(0.0, abs=0.01)
+
+
+def test_a_page_lit_from_one_side_is_thresholded_against_its_paper():
+    light = np.linspace(0.45, 1.0, 128)[None, :]
+    img = np.round(_bars() * light).astype(np.uint8)  # paper 115 … 255, ink 0
+    grey = to_grey(img)
+    b = segment.binarise_ink(grey, CFG)
+    assert b.method == "adaptive"
+    np.testing.assert_array_equal(b.ink, _bars() == 0)
+    assert b.contrast == pytest.approx(1.0, abs=0.05)
+    spread = b.lighting_spread
+    assert 0.4 < spread < 0.6  # the paper spans 0.45 … 1.0 of white, the ink contrast ~1
+    # the same page, allowed more unevenness than it has, is thresholded globally
+    lenient = SegmentationConfig(uneven_lighting=spread + 0.01)
+    assert segment.binarise_ink(grey, lenient).method == "otsu"
+    assert segment.binarise_ink(grey, SegmentationConfig(uneven_lighting=spread - 0.01)
+                                ).method == "adaptive"
+
+
+def test_specks_are_dropped_by_their_share_of_all_ink():
+    img = _bars()
+    img[10, 10] = 0  # 1 px: under 0.5 % of the ~1600 px of ink
+    img[115:118, 10:13] = 0  # 9 px: over it
+    b = segment.binarise_ink(to_grey(img), CFG)
+    assert not b.ink[10, 10] and b.ink[115:118, 10:13].all()
+    kept_all = segment.binarise_ink(to_grey(img), SegmentationConfig(speck_fraction=0.0))
+    assert kept_all.ink[10, 10]
+    share = 9 / int((img == 0).sum())
+    at = segment.binarise_ink(to_grey(img), SegmentationConfig(speck_fraction=share))
+    assert at.ink[115:118, 10:13].all()  # a blob of exactly the share is kept
+
+
+def test_too_little_contrast_is_no_ink_and_too_much_ink_an_error():
+    faint = _bars(ink=185, paper=205)  # contrast 1 − 185/205 ≈ 0.10
+    with pytest.raises(segment.NoInk) as e:
+        segment.binarise_ink(to_grey(faint), CFG)
+    assert str(e.value) == "the image holds no ink (contrast 0.10 < 0.15)"
+    assert segment.binarise_ink(to_grey(faint), SegmentationConfig(min_contrast=0.09)).ink.any()
+    dark = np.zeros((64, 64), np.uint8)
+    dark[:, 40:] = 255  # 62.5 % ink
+    with pytest.raises(DataError, match="more than half of the image is ink"):
+        segment.binarise_ink(to_grey(dark), CFG)
+    half = np.zeros((64, 64), np.uint8)
+    half[:, 32:] = 255
+    assert segment.binarise_ink(to_grey(half), CFG).ink.mean() == 0.5
+
+
+def test_the_mean_line_width_of_a_band():
+    band = np.zeros((64, 64), bool)
+    band[20:30, 5:60] = True  # 10 px wide
+    assert segment._line_width(band) == pytest.approx(10.0, rel=0.15)
+    assert segment._line_width(np.zeros((8, 8), bool)) == 0.0
+
+
+def test_a_box_image_may_be_less_than_10_percent_off_square():
+    ink = np.zeros((100, 109), bool)
+    ink[40:60, 20:90] = True
+    cov, tr = segment.normalise(ink, 128, "box")
+    np.testing.assert_allclose(tr, [[128 / 109, 0, 0], [0, 1.28, 0]])
+    assert segment.normalise(ink.T.copy(), 128, "box")[1][0, 0] == pytest.approx(1.28)
+    with pytest.raises(DataError) as e:
+        segment.normalise(np.zeros((100, 111), bool), 128, "box")
+    assert str(e.value) == ("the image is 111×100: frame 'box' expects the square character box "
+                            "(crop it to the box, or use frame 'ink' for a photo)")
+    with pytest.raises(DataError) as e:
+        segment.normalise(ink, 128, "page")
+    assert str(e.value) == "unknown frame 'page': use 'box' or 'ink'"
+    with pytest.raises(ValueError, match="frame 'ink' needs the reference's ink box"):
+        segment.normalise(ink, 128, "ink")
+
+
+def test_the_ink_frame_scales_the_ink_box_onto_the_reference_s_keeping_its_aspect():
+    ink = np.zeros((200, 300), bool)
+    ink[50:90, 100:180] = True  # 80 × 40 px
+    ref_box = (20.0, 30.0, 100.0, 110.0)  # 80 × 80 px
+    cov, tr = segment.normalise(ink, 128, "ink", ref_box)
+    np.testing.assert_allclose(tr, [[1.0, 0, 60 - 140], [0, 1.0, 70 - 70]])
+    rows, cols = np.nonzero(cov >= 0.5)
+    assert (cols.min(), cols.max() + 1, rows.min(), rows.max() + 1) == (20, 100, 50, 90)
+    tall = np.zeros((200, 300), bool)
+    tall[20:180, 150:190] = True  # 40 × 160 px: the height decides
+    _, tr = segment.normalise(tall, 128, "ink", ref_box)
+    assert tr[0, 0] == tr[1, 1] == pytest.approx(0.5)
+    dot = np.zeros((64, 64), bool)
+    dot[10, 10] = True  # a single pixel's box counts as 1 px wide, not 0
+    _, tr = segment.normalise(dot, 128, "ink", (60.0, 60.0, 61.0, 62.0))
+    assert tr[0, 0] == pytest.approx(1.0)
+
+
+def test_specks_only_is_decided_by_the_widest_blob_s_extent():
+    img = np.zeros((100, 100), bool)
+    img[10:13, 10:13] = True
+    img[50, 50:55] = True  # 5 px wide
+    assert segment.specks_only(img, 5.5)
+    assert not segment.specks_only(img, 5.0)
+    assert segment.specks_only(np.zeros((10, 10), bool), 1.0)
