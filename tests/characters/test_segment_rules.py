@@ -637,3 +637,204 @@ def test_specks_only_is_decided_by_the_widest_blob_s_extent():
     assert segment.specks_only(img, 5.5)
     assert not segment.specks_only(img, 5.0)
     assert segment.specks_only(np.zeros((10, 10), bool), 1.0)
+
+
+# --------------------------------------------------------------------- judging a stroke
+
+def _line(u0, u1, v):
+    n = int((u1 - u0) * 2) + 1
+    return np.c_[np.linspace(u0, u1, n), np.full(n, float(v))]
+
+
+FOUND = StrokeStatus("found", 1.0)
+
+
+def _judged(found, registered, cfg=CFG):
+    return segment._judge([FOUND] * len(found), found, registered, cfg)
+
+
+def test_a_path_along_its_registered_stroke_is_found():
+    assert _judged([_line(10, 50, 20)], [_line(10, 50, 20)]) == [FOUND]
+    assert _judged([_line(10, 50, 25)], [_line(10, 50, 20)]) == [FOUND]  # 5 px: near
+
+
+def test_a_path_covering_part_of_its_stroke_is_doubtful_for_low_coverage():
+    """Found over u = 10 … 30 of a stroke over 10 … 50: the stroke is covered up to 6 px
+    (the tolerance) past its end, 26 of 40 px = 65 %."""
+    got = _judged([_line(10, 30, 20)], [_line(10, 50, 20)])
+    assert got == [StrokeStatus(
+        "doubtful", pytest.approx(0.65),
+        f"covers only 65% of the registered reference stroke (low ink coverage): "
+        f"{segment.LOW_COVER_DO}")]
+    at_found = SegmentationConfig(found_score=0.65)
+    assert _judged([_line(10, 30, 20)], [_line(10, 50, 20)], at_found)[0].status == "found"
+    at_doubtful = SegmentationConfig(found_score=0.9, doubtful_score=0.65)
+    assert _judged([_line(10, 30, 20)], [_line(10, 50, 20)], at_doubtful)[0].status \
+        == "doubtful"
+    below = SegmentationConfig(found_score=0.9, doubtful_score=0.66)
+    assert _judged([_line(10, 30, 20)], [_line(10, 50, 20)], below)[0].status == "missing"
+
+
+def test_a_path_away_from_its_stroke_is_missing_as_far():
+    got = _judged([_line(10, 50, 27)], [_line(10, 50, 20)])  # 7 px off a 40 px stroke
+    assert got == [StrokeStatus("missing", 0.0, "100% of its path is far from the registered "
+                                f"reference stroke: {segment.FAR_DO}")]
+
+
+def test_a_long_stroke_may_stray_15_percent_of_its_length():
+    """100 px long: near is within 15 px (not the 6 px tolerance)."""
+    assert _judged([_line(10, 110, 34)], [_line(10, 110, 20)]) == [FOUND]
+    assert _judged([_line(10, 110, 36)], [_line(10, 110, 20)])[0].status == "missing"
+
+
+def test_strokes_sharing_their_path_are_penalised_beyond_30_percent():
+    """Two strokes 1 px apart over u = 30 … 50 of 40 px each: each path has ~53 % within
+    1.5 px of the other's, the score is 1 − (0.53 − 0.3) / 0.7."""
+    a, b = _line(10, 50, 20), _line(30, 70, 21)
+    got = _judged([a, b], [a, b])
+    shared = (50 - (30 - np.sqrt(1.5**2 - 1))) / 40
+    for k, s in enumerate(got):
+        assert s.status == "doubtful"
+        assert s.score == pytest.approx(1 - (shared - 0.3) / 0.7, abs=0.02)
+        assert s.reason == (f"shares {shared:.0%} of its path with stroke {2 - k}: "
+                            f"{segment.SHARED_DO}")
+    same = _judged([a, a.copy()], [a, a.copy()])
+    assert [s.status for s in same] == ["missing", "missing"]
+    assert same[0].reason.startswith("shares 100% of its path with stroke 2")
+    # under 30 % shared costs nothing; 3 px apart is not shared
+    assert _judged([_line(10, 50, 20), _line(40, 80, 21)],
+                   [_line(10, 50, 20), _line(40, 80, 21)])[0] == FOUND
+    assert _judged([a, _line(10, 50, 23)], [a, _line(10, 50, 23)]) == [FOUND, FOUND]
+
+
+def test_a_stroke_without_a_path_keeps_its_status():
+    missing = StrokeStatus("missing", 0.0, segment.NO_INK_NEAR)
+    got = segment._judge([missing, FOUND], [None, _line(10, 50, 20)],
+                         [_line(10, 50, 20), _line(10, 50, 20)], CFG)
+    assert got == [missing, FOUND]
+
+
+# --------------------------------------------------------------------- unexplained ink
+
+MAIN = _row(20, 10, 49)
+
+
+def _unexplained(pixels, radius=0.0, end_hooks=False, registered=None):
+    g = _graph(MAIN + pixels)
+    found = [g.uv[[_node(g, r, c) for r, c in MAIN]]]
+    registered = registered or [_line(10.5, 49.5, 20.5), _line(10.5, 49.5, 45.5)]
+    return segment._unexplained(g, np.full(g.shape, radius, np.float32), found, registered,
+                                CFG, end_hooks)
+
+
+def test_a_piece_of_skeleton_far_from_every_found_stroke_is_extra_ink():
+    """A 20 px bar 15 px below the found stroke, nearer to stroke 2's registered place."""
+    total, issues, near = _unexplained(_row(35, 10, 29))
+    assert total == 20.0
+    assert issues == ["20 px of ink near stroke 2 belong to no stroke (an extra stroke?)"]
+    assert near == {1}
+    total, issues, near = _unexplained(_row(35, 10, 29),
+                                       registered=[_line(10.5, 49.5, 20.5),
+                                                   _line(10.5, 49.5, 60.5)])
+    assert near == {0} and issues[0].endswith("near stroke 1 belong to no stroke "
+                                              "(an extra stroke?)")
+    two = _unexplained(_row(35, 10, 29) + _row(42, 10, 24))
+    assert two[0] == 35.0 and len(two[1]) == 2
+
+
+def test_short_spurs_are_extra_ink_only_if_they_reach_far_for_their_width():
+    """A 5 px piece 4 … 8 px from the stroke: a thinning spur of a 4 px half-width stroke
+    (reach 8 < 2.5 × 4), but extra ink next to a hairline (8 ≥ 0.6 × extra_ink_px)."""
+    spur = [(r, 30) for r in range(24, 29)]
+    assert _unexplained(spur, radius=4.0) == (0.0, [], set())
+    total, issues, near = _unexplained(spur, radius=0.0)
+    assert total == 5.0 and near == {0}
+    # a long piece counts however close: 4 px below over 12 px
+    assert _unexplained(_row(24, 20, 31), radius=4.0)[0] == 12.0
+    assert _unexplained(_row(24, 20, 29), radius=4.0)[0] == 10.0  # exactly extra_ink_px
+    assert _unexplained(_row(24, 20, 28), radius=4.0)[0] == 0.0
+
+
+def test_a_hook_at_a_stroke_s_end_is_not_extra_with_end_hooks():
+    hook = [(r, 50) for r in range(22, 28)]
+    total, _, _ = _unexplained(hook)
+    assert total == 5.0  # rows 23 … 27 are more than 3 px from the found stroke
+    assert _unexplained(hook, end_hooks=True) == (0.0, [], set())
+    away = [(r, 30) for r in range(24, 29)]  # as short, but off the stroke's ends
+    assert _unexplained(away, end_hooks=True)[0] == 5.0
+
+
+def test_skeleton_without_found_strokes_is_all_unexplained():
+    g = _graph(MAIN)
+    r = np.zeros(g.shape, np.float32)
+    assert segment._unexplained(g, r, [None], [_line(10, 50, 20)], CFG) == (
+        40.0, ["no stroke was found"], set())
+    empty = _graph([])
+    assert segment._unexplained(empty, r, [None], [_line(10, 50, 20)], CFG) == (0.0, [], set())
+    assert _unexplained([]) == (0.0, [], set())
+
+
+# --------------------------------------------------------------------- the path of a stroke
+
+def _cells(graph, path):
+    return [tuple(int(x) for x in graph.rc[i]) for i in path]
+
+
+def test_a_stroke_s_path_runs_from_near_its_start_to_near_its_end():
+    g = _graph(_row(20, 10, 60))
+    stroke = _line(15.5, 45.5, 20.5)
+    path = _cells(g, segment._stroke_path(g, stroke, 3.0, 12.0))
+    assert path == _row(20, 15, 45)
+    assert _cells(g, segment._stroke_path(g, stroke[::-1], 3.0, 12.0)) == _row(20, 15, 45)[::-1]
+    assert len(segment._stroke_path(g, _line(15.5, 45.5, 40.5), 3.0, 12.0)) == 0  # no ink
+
+
+def test_a_path_begins_later_or_ends_earlier_only_where_the_ink_does():
+    late = _graph(_row(20, 30, 60))  # the stroke's first 15 px were not written
+    assert _cells(late, segment._stroke_path(late, _line(15.5, 45.5, 20.5), 3.0, 12.0)) \
+        == _row(20, 30, 45)
+    early = _graph(_row(20, 10, 25))  # nor its last 20
+    assert _cells(early, segment._stroke_path(early, _line(15.5, 45.5, 20.5), 3.0, 12.0)) \
+        == _row(20, 15, 25)
+    # no ink within reach (2 px) of the stroke's last half: no path
+    assert len(segment._stroke_path(early, _line(15.5, 45.5, 20.5), 3.0, 2.0)) == 0
+    gap = _graph(_row(20, 10, 17) + _row(20, 43, 60))  # ink near one half each, not joined
+    assert len(segment._stroke_path(gap, _line(15.5, 45.5, 20.5), 3.0, 12.0)) == 0
+
+
+@pytest.mark.parametrize("v, route", [(30.5, 30), (20.5, 20), (28.5, 30), (22.5, 20)])
+def test_of_two_routes_a_stroke_takes_the_one_nearer_to_it(v, route):
+    ring = _graph(_row(20, 10, 50) + _row(30, 10, 50) + [(r, 10) for r in range(21, 30)]
+                  + [(r, 50) for r in range(21, 30)])
+    path = _cells(ring, segment._stroke_path(ring, _line(15.5, 45.5, v), 3.0, 12.0))
+    assert {r for r, _ in path} == {route} and len(path) > 25
+
+
+def _prolonged(graph, cols_on_path, max_px=100.0, stroke=None):
+    path = np.array([_node(graph, 20, c) for c in cols_on_path])
+    stroke = _line(20.5, 40.5, 20.5) if stroke is None else stroke
+    return _cells(graph, segment._prolong_along_branch(graph, path, max_px, stroke, 3.0))
+
+
+def test_an_overshooting_stroke_is_followed_along_its_branch_up_to_max_px():
+    g = _graph(_row(20, 10, 60))
+    assert _prolonged(g, range(20, 41)) == _row(20, 10, 60)
+    assert _prolonged(g, range(20, 41), 10.0) == _row(20, 10, 50)
+    assert _prolonged(g, range(20, 41), 9.5) == _row(20, 11, 49)
+    single = np.array([_node(g, 20, 30)])
+    assert _cells(g, segment._prolong_along_branch(g, single, 10.0, _line(20.5, 40.5, 20.5),
+                                                   3.0)) == [(20, 30)]
+
+
+def test_the_walk_stops_at_a_junction_a_turn_of_30_degrees_and_outside_the_cone():
+    junction = _graph(_row(20, 10, 60) + [(r, 50) for r in range(21, 36)])
+    assert _prolonged(junction, range(20, 41))[-1] == (20, 49)
+    # a bend into a 45° diagonal: followed while the chord from the path's end stays within
+    # 30° of its heading, (11, 6) at 28.6°, not (12, 7) at 30.3°
+    diagonal = _graph(_row(20, 10, 45) + [(20 + i, 45 + i) for i in range(1, 15)])
+    assert _prolonged(diagonal, range(20, 41))[-1] == (26, 51)
+    # the registered stroke's end turns down: the row going on to the right leaves the cone
+    # around its end tangent 3 px (the corridor) after the path's end
+    turning = np.r_[_line(20.5, 40.5, 20.5), np.c_[np.full(10, 40.5), np.linspace(21.5, 30.5,
+                                                                                  10)]]
+    assert _prolonged(_graph(_row(20, 10, 60)), range(20, 41), stroke=turning)[-1] == (20, 43)
