@@ -628,6 +628,8 @@ def test_the_ink_frame_scales_the_ink_box_onto_the_reference_s_keeping_its_aspec
     dot[10, 10] = True  # a single pixel's box counts as 1 px wide, not 0
     _, tr = segment.normalise(dot, 128, "ink", (60.0, 60.0, 61.0, 62.0))
     assert tr[0, 0] == pytest.approx(1.0)
+    _, tr = segment.normalise(dot, 128, "ink", (60.0, 60.0, 62.0, 61.0))
+    assert tr[0, 0] == pytest.approx(1.0)
 
 
 def test_specks_only_is_decided_by_the_widest_blob_s_extent():
@@ -838,3 +840,108 @@ def test_the_walk_stops_at_a_junction_a_turn_of_30_degrees_and_outside_the_cone(
     turning = np.r_[_line(20.5, 40.5, 20.5), np.c_[np.full(10, 40.5), np.linspace(21.5, 30.5,
                                                                                   10)]]
     assert _prolonged(_graph(_row(20, 10, 60)), range(20, 41), stroke=turning)[-1] == (20, 43)
+
+
+# --------------------------------------------------------------------- resampling to S × S
+
+def test_up_sampling_a_box_is_bilinear_in_the_continuous_pixel_frame():
+    """Output pixel centre x + ½ samples the input at (x + ½)/s − ½ (pixel centres at
+    integers + ½ in both frames), linearly interpolated, paper outside."""
+    from scipy import ndimage
+
+    ink = np.zeros((100, 100), bool)
+    ink[20:41, 30:71] = True
+    ink[60:63, 10:90] = True
+    ink[0:5, 95:100] = True  # ink at the edge: no ink beyond it
+    cov, tr = segment.normalise(ink, 128, "box")
+    yy, xx = np.mgrid[0:128, 0:128]
+    s = 1.28
+    truth = ndimage.map_coordinates(ink.astype(float), [(yy + 0.5) / s - 0.5,
+                                                        (xx + 0.5) / s - 0.5],
+                                    order=1, mode="grid-constant", cval=0.0)
+    assert cov.dtype == np.float32 and cov.shape == (128, 128)
+    np.testing.assert_allclose(cov, truth, atol=1e-5)
+
+
+def test_down_sampling_averages_the_ink_over_each_output_pixel():
+    """A 1024 px box: each normalised pixel is the mean of its 8 × 8 input pixels; an ink
+    frame at scale ½ places the 2 × 2 means by the ink box's shift."""
+    rng = np.random.default_rng(0)
+    ink = np.zeros((1024, 1024), bool)
+    for _ in range(40):
+        r, c = rng.integers(100, 900, 2)
+        ink[r:r + rng.integers(20, 60), c:c + rng.integers(20, 200)] = True
+    cov, _ = segment.normalise(ink, 128, "box")
+    np.testing.assert_allclose(cov, ink.reshape(128, 8, 128, 8).mean(axis=(1, 3)), atol=1e-5)
+    page = np.zeros((256, 256), bool)
+    page[60, 40] = page[219, 199] = True  # the ink box: u 40 … 200, v 60 … 220
+    for _ in range(12):  # inside that box
+        r, c = rng.integers(60, 200), rng.integers(40, 170)
+        page[r:r + rng.integers(3, 12), c:c + rng.integers(3, 30)] = True
+    cov, tr = segment.normalise(page, 128, "ink", (24.0, 24.0, 104.0, 104.0))
+    np.testing.assert_allclose(tr, [[0.5, 0, 4.0], [0, 0.5, -6.0]])
+    means = page.reshape(128, 2, 128, 2).mean(axis=(1, 3))
+    truth = np.zeros((128, 128))
+    truth[0:122, 4:128] = means[6:128, 0:124]  # u' = u/2 + 4, v' = v/2 − 6
+    np.testing.assert_allclose(cov, truth, atol=1e-5)
+
+
+def _pen_scan(ref, size, width_px):
+    img = np.full((size, size), 255, np.uint8)
+    f = size / 128
+    for m in ref.medians_px:
+        pts = np.round((m * f - 0.5) * 16).astype(np.int32)
+        cv2.polylines(img, [pts.reshape(-1, 1, 2)], False, 0, width_px, cv2.LINE_AA, shift=4)
+    return img
+
+
+@pytest.mark.parametrize("size, low, high", [(1024, 1.8, 2.3), (400, 1.5, 2.0)])
+def test_thin_lines_come_out_about_2_px_wide_at_s(refs, size, low, high):
+    """2 px pen lines (diagonal strokes of 人) scanned at 1024 px (⅛ px at S) or 400 px: the
+    mean width at S, ink area over the medians' length, is about MIN_LINE_WIDTH_PX — not
+    the scan's (under ¼ px at 1024, ~1.2 px at 400), nor much more."""
+    ref = refs["人"]
+    length = sum(float(np.linalg.norm(np.diff(m, axis=0), axis=1).sum()) for m in ref.medians_px)
+    ink = segment.binarise_ink(to_grey(_pen_scan(ref, size, 2)), CFG).ink
+    f = size / 128
+    assert ink.sum() / (length * f) / f < low - 0.3  # as scanned
+    cov, _ = segment.normalise(ink, 128, "box")
+    assert low <= cov.sum() / length <= high
+
+
+def test_an_edge_costs_its_length_times_one_plus_its_squared_distance_over_sigma():
+    g = _graph([(5, 5), (5, 6), (6, 7)])
+    node_dist = np.array([0.0, 3.0, 6.0])
+    rows, cols, costs = segment._edge_costs(g, node_dist, 3.0)
+    got = {(int(r), int(c)): float(w) for r, c, w in zip(rows, cols, costs, strict=True)}
+    d01, d12 = 1.5, 4.5  # the mean of the two ends' distances
+    assert got == {(0, 1): pytest.approx(1 + (d01 / 3) ** 2),
+                   (1, 0): pytest.approx(1 + (d01 / 3) ** 2),
+                   (1, 2): pytest.approx(np.sqrt(2) * (1 + (d12 / 3) ** 2)),
+                   (2, 1): pytest.approx(np.sqrt(2) * (1 + (d12 / 3) ** 2))}
+
+
+def test_entering_a_stroke_costs_twice_the_distance_plus_20_per_px_along_it():
+    stroke = _line(10.0, 50.0, 20.0)
+    uv = np.array([[10.0, 23.0], [30.0, 20.0], [10.0, 33.0], [49.0, 20.0], [30.0, 25.0]])
+    nodes, cost = segment._entry_costs(uv, stroke, 12.0)
+    # 3 px from the stroke's start: 2 × 3. On the stroke 20 px along, the start out of reach
+    # (12 px): entered 12 px away at s = 8, 2 × 12 + 20 × 8; 5 px off that point: entered
+    # 12 px away at s = 20 − √119. 13 px off, and beyond the first half: not entry nodes.
+    assert nodes.tolist() == [0, 1, 4]
+    np.testing.assert_allclose(cost, [6.0, 184.0, 24 + 20 * (20 - np.sqrt(119))], atol=2.0)
+    assert cost[0] == pytest.approx(6.0)
+    nodes, _ = segment._entry_costs(np.array([[10.0, 32.0], [10.0, 32.5]]), stroke, 12.0)
+    assert nodes.tolist() == [0]  # reach inclusive
+
+
+def test_a_stroke_s_path_may_start_or_end_at_a_single_node():
+    stroke = _line(15.5, 45.5, 20.5)
+    starts_one = _graph(_row(20, 30, 60))  # only (20, 30) within 0.9 px of the first half
+    assert _cells(starts_one, segment._stroke_path(starts_one, stroke, 3.0, 0.9)) \
+        == _row(20, 30, 45)
+    ends_one = _graph(_row(20, 10, 30))  # only (20, 30) within 0.9 px of the last half
+    assert _cells(ends_one, segment._stroke_path(ends_one, stroke, 3.0, 0.9)) \
+        == _row(20, 15, 30)
+    late = _graph(_row(20, 33, 60))  # ink only along the last half
+    assert len(segment._stroke_path(late, stroke, 3.0, 2.0)) == 0
