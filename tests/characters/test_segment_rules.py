@@ -205,10 +205,12 @@ def test_an_image_is_read_as_stored(tmp_path):
     assert segment.read_image(one).shape == (1, 1)
 
 
-def test_reading_leaves_opencv_s_log_level_and_pillow_s_bound_as_they_were(tmp_path):
+def test_reading_leaves_opencv_s_log_level_and_pillow_s_bound_as_they_were(tmp_path,
+                                                                         monkeypatch):
     log = cv2.utils.logging
     before = log.getLogLevel()
-    bound = Image.MAX_IMAGE_PIXELS
+    bound = 12_345_678
+    monkeypatch.setattr(Image, "MAX_IMAGE_PIXELS", bound)
     good, bad = tmp_path / "good.png", tmp_path / "bad.png"
     good.write_bytes(_encoded(np.full((16, 16), 200, np.uint8)))
     bad.write_bytes(_encoded(np.full((64, 64), 200, np.uint8))[:60])  # header, no pixels
@@ -389,6 +391,15 @@ def test_a_writing_as_json_holds_every_field_rounded():
     }
 
 
+def test_a_writing_whose_statuses_and_waypoints_disagree_is_not_written_out_cut_short():
+    w = _writing([FOUND, FOUND])
+    bad = ExtractedWriting("口", Waypoints(w.waypoints.strokes[:1], "px"), w.statuses,
+                           w.normalised_image, "ink", "adaptive", w.transform, w.registration,
+                           0.0)
+    with pytest.raises(ValueError):
+        bad.as_dict()
+
+
 def test_a_writing_s_status():
     found, doubtful = StrokeStatus("found", 1.0), StrokeStatus("doubtful", 0.5, "x")
     missing = StrokeStatus("missing", 0.0, "x")
@@ -512,8 +523,9 @@ def test_the_end_s_heading_is_taken_over_its_last_4_px():
 
 
 def test_short_pieces_single_ends_and_the_first_node_are_bridged_too():
-    short = _graph([(20, 11), (20, 12)] + _row(20, 17, 30))  # a 2 px dash before a stroke
-    assert len(_added(short, segment.bridge_gaps(short, 6.0))) == 1
+    dash = _graph([(20, 11), (20, 12), (20, 16)])  # a 2 px dash, then a dot (no free end)
+    assert _added(dash, segment.bridge_gaps(dash, 6.0)) == {
+        (_node(dash, 20, 12), _node(dash, 20, 16)): 8.0}
     # a loop with a tail: one free end only
     ring = [(10, 10), (10, 11), (10, 12), (11, 13), (12, 12), (12, 11), (12, 10), (11, 9)]
     tailed = _graph(ring + _row(11, 14, 20) + [(11, 25)])
@@ -945,3 +957,42 @@ def test_a_stroke_s_path_may_start_or_end_at_a_single_node():
         == _row(20, 15, 30)
     late = _graph(_row(20, 33, 60))  # ink only along the last half
     assert len(segment._stroke_path(late, stroke, 3.0, 2.0)) == 0
+
+
+# --------------------------------------------------------------------- segmenting a coverage
+
+def test_a_landing_hook_at_a_stroke_s_end_is_extra_ink_unless_gaps_are_bridged(refs):
+    """一 with a 10 px flick down-left at its end, as a pen lands: the simulated study (no
+    bridging) reports it; the photo pipeline (bridging dry-pen gaps) takes it as the stroke's
+    own hook."""
+    ref = refs["一"]
+    img = draw(ref)
+    u, v = (int(x) for x in ref.medians_px[0][-1])
+    cv2.line(img, (u, v), (u - 5, v + 10), 0, 4, cv2.LINE_AA)
+    cov, tr = _coverage(img)
+    plain = segment.segment_coverage(cov, ref, CFG, "box", "otsu", tr)
+    assert plain.status == "doubtful" and plain.unexplained_px > 5
+    assert plain.issues[0].endswith("px of ink near stroke 1 belong to no stroke "
+                                    "(an extra stroke?)")
+    assert plain.statuses[0].reason == segment.EXTRA_NEXT_TO
+    assert segment.segment_coverage(cov, ref, CFG, "box", "otsu", tr, 8.0).ok
+
+
+def test_coverage_of_one_half_is_ink_and_the_normalised_image_is_its_grey(refs):
+    ref = refs["口"]
+    cov, tr = _coverage(draw(ref))
+    half = np.where(cov >= 0.5, 0.5, 0.0).astype(np.float32)
+    w = segment.segment_coverage(half, ref, CFG, "box", "otsu", tr)
+    assert w.ok, w.statuses
+    quarter = np.where(cov >= 0.5, 0.75, 0.25 * (cov > 0)).astype(np.float32)
+    w = segment.segment_coverage(quarter, ref, CFG, "box", "otsu", tr)
+    np.testing.assert_array_equal(w.normalised_image, np.round(255 * (1 - quarter)))
+    assert w.binarisation == "otsu" and w.frame == "box" and w.transform is tr
+
+
+def test_a_coverage_without_ink_is_a_one_line_error(refs):
+    with pytest.raises(DataError) as e:
+        segment.segment_coverage(np.full((128, 128), 0.49, np.float32), refs["口"], CFG, "box",
+                                 "otsu", np.eye(2, 3))
+    assert str(e.value) == ("no ink is left after normalising the image to 128×128: the "
+                            "writing is too faint or too small")
