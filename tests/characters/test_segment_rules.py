@@ -976,6 +976,7 @@ def test_a_landing_hook_at_a_stroke_s_end_is_extra_ink_unless_gaps_are_bridged(r
                                     "(an extra stroke?)")
     assert plain.statuses[0].reason == segment.EXTRA_NEXT_TO
     assert segment.segment_coverage(cov, ref, CFG, "box", "otsu", tr, 8.0).ok
+    assert segment.segment_coverage(cov, ref, CFG, "box", "otsu", tr, 1.0).ok
 
 
 def test_coverage_of_one_half_is_ink_and_the_normalised_image_is_its_grey(refs):
@@ -996,3 +997,36 @@ def test_a_coverage_without_ink_is_a_one_line_error(refs):
                                  "otsu", np.eye(2, 3))
     assert str(e.value) == ("no ink is left after normalising the image to 128×128: the "
                             "writing is too faint or too small")
+
+
+def test_a_stroke_s_free_ends_reach_to_the_ink_s_edge_less_the_margin(refs):
+    """Thinning leaves a line's skeleton about a half-width short of its ends: the found
+    stroke is prolonged to end_margin_px inside the ink, at both ends."""
+    ref = refs["一"]
+    img = draw(ref)
+    cols = np.nonzero((img < 128).any(axis=0))[0]
+    margin = ref.extraction.end_margin_px
+    w = extract_writing(img, ref)
+    got = w.waypoints[0]
+    assert got[0][0] == pytest.approx(cols.min() + margin, abs=1.0)
+    assert got[-1][0] == pytest.approx(cols.max() + 1 - margin, abs=1.0)
+
+
+def test_an_implausible_registration_makes_every_found_stroke_doubtful(refs):
+    """口 written at 45 % of the reference's size in the box: the registration has to shrink
+    the reference beyond what a learner does; the strokes it finds are doubtful for that
+    reason, a stroke not written stays missing for its own."""
+    ref = refs["口"]
+    img = np.full((128, 128), 255, np.uint8)
+    for m in ref.medians_px[:2]:
+        pts = np.round(((m - 64) * 0.45 + 64 - 0.5) * 16).astype(np.int32)
+        cv2.polylines(img, [pts.reshape(-1, 1, 2)], False, 0, 6, cv2.LINE_AA, shift=4)
+    w = extract_writing(img, ref)
+    implausible = w.issues[0]
+    assert implausible.startswith("the registration scales the reference by 0.4")
+    for s in w.statuses[:2]:
+        assert s == StrokeStatus("doubtful", pytest.approx(CFG.found_score - 1e-3),
+                                 f"{implausible}: {segment.IMPLAUSIBLE_DO}")
+    assert w.statuses[2] == StrokeStatus("missing", 0.0, segment.NO_INK_NEAR)
+    assert w.status == "incomplete"
+    assert not np.isnan(w.waypoints[0]).any() and np.isnan(w.waypoints[2]).all()
