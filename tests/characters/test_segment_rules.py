@@ -56,7 +56,7 @@ def test_drawn_strokes_are_found_where_they_were_drawn(refs, c):
     img = draw(ref)
     w = extract_writing(img, ref)
     assert w.ok and w.status == "ok" and not w.no_ink, w.statuses
-    assert w.waypoints.counts == ref.counts and w.waypoints.unit == "px"
+    assert w.char == c and w.waypoints.counts == ref.counts and w.waypoints.unit == "px"
     assert all(s.status == "found" and s.score >= CFG.found_score and s.reason == ""
                for s in w.statuses)
     for got, median in zip(w.waypoints, ref.medians_px, strict=True):
@@ -620,8 +620,9 @@ def test_a_box_image_may_be_less_than_10_percent_off_square():
     with pytest.raises(DataError) as e:
         segment.normalise(ink, 128, "page")
     assert str(e.value) == "unknown frame 'page': use 'box' or 'ink'"
-    with pytest.raises(ValueError, match="frame 'ink' needs the reference's ink box"):
+    with pytest.raises(ValueError) as e:
         segment.normalise(ink, 128, "ink")
+    assert str(e.value) == "frame 'ink' needs the reference's ink box"
 
 
 def test_the_ink_frame_scales_the_ink_box_onto_the_reference_s_keeping_its_aspect():
