@@ -722,11 +722,39 @@ def test_strokes_sharing_their_path_are_penalised_beyond_30_percent():
     assert _judged([a, _line(10, 50, 23)], [a, _line(10, 50, 23)]) == [FOUND, FOUND]
 
 
-def test_a_stroke_without_a_path_keeps_its_status():
+def test_a_stroke_without_a_path_keeps_its_status_and_the_next_is_judged():
     missing = StrokeStatus("missing", 0.0, segment.NO_INK_NEAR)
-    got = segment._judge([missing, FOUND], [None, _line(10, 50, 20)],
+    got = segment._judge([missing, FOUND], [None, _line(10, 30, 20)],
                          [_line(10, 50, 20), _line(10, 50, 20)], CFG)
-    assert got == [missing, FOUND]
+    assert got[0] == missing
+    assert got[1].status == "doubtful" and got[1].score == pytest.approx(0.65)
+
+
+def test_near_is_within_the_tolerance_and_shared_within_1_5_px_inclusive():
+    """Paths sampled where their strokes are (same abscissae): 6 px off is still near, 1.5 px
+    from another stroke is still shared."""
+    ref = skeleton.resample(_line(10, 50, 20), 80)
+    assert _judged([ref + [0, 6]], [ref]) == [FOUND]
+    other = ref + [0, 1.5]
+    assert [s.status for s in _judged([ref, other], [ref, other])] == ["missing", "missing"]
+
+
+def test_a_path_shared_with_two_strokes_names_the_first():
+    a = _line(10, 50, 20)
+    got = _judged([a, a.copy(), a.copy()], [a, a, a])
+    assert got[0].reason.startswith("shares 100% of its path with stroke 2:")
+    assert got[2].reason.startswith("shares 100% of its path with stroke 1:")
+
+
+def test_a_path_half_off_its_stroke_says_how_much_is_far():
+    """Along the stroke over u = 10 … 30, then 15 px below it to u = 50: about half of the
+    path is far, and that is its worst."""
+    import re
+
+    path = np.r_[_line(10, 30, 20), _line(30, 50, 35)]
+    got = _judged([path], [_line(10, 50, 20)])[0]
+    m = re.match(r"(\d+)% of its path is far from the registered reference stroke: ", got.reason)
+    assert m and 40 <= int(m.group(1)) <= 60, got.reason
 
 
 # --------------------------------------------------------------------- unexplained ink
@@ -836,6 +864,7 @@ def test_an_overshooting_stroke_is_followed_along_its_branch_up_to_max_px():
     assert _prolonged(g, range(20, 41)) == _row(20, 10, 60)
     assert _prolonged(g, range(20, 41), 10.0) == _row(20, 10, 50)
     assert _prolonged(g, range(20, 41), 9.5) == _row(20, 11, 49)
+    assert _prolonged(g, [30, 31]) == _row(20, 10, 60)  # a path of two nodes
     single = np.array([_node(g, 20, 30)])
     assert _cells(g, segment._prolong_along_branch(g, single, 10.0, _line(20.5, 40.5, 20.5),
                                                    3.0)) == [(20, 30)]
@@ -844,6 +873,10 @@ def test_an_overshooting_stroke_is_followed_along_its_branch_up_to_max_px():
 def test_the_walk_stops_at_a_junction_a_turn_of_30_degrees_and_outside_the_cone():
     junction = _graph(_row(20, 10, 60) + [(r, 50) for r in range(21, 36)])
     assert _prolonged(junction, range(20, 41))[-1] == (20, 49)
+    # a walk is kept only once it is 2 px long: 1 px before a junction it is dropped
+    for branch, end in ((42, (20, 40)), (43, (20, 42))):
+        forked = _graph(_row(20, 10, 60) + [(r, branch) for r in range(21, 30)])
+        assert _prolonged(forked, range(20, 41))[-1] == end
     # a bend into a 45° diagonal: followed while the chord from the path's end stays within
     # 30° of its heading, (11, 6) at 28.6°, not (12, 7) at 30.3°
     diagonal = _graph(_row(20, 10, 45) + [(20 + i, 45 + i) for i in range(1, 15)])
@@ -1031,3 +1064,19 @@ def test_an_implausible_registration_makes_every_found_stroke_doubtful(refs):
     assert w.statuses[2] == StrokeStatus("missing", 0.0, segment.NO_INK_NEAR)
     assert w.status == "incomplete"
     assert not np.isnan(w.waypoints[0]).any() and np.isnan(w.waypoints[2]).all()
+
+
+def test_a_diagonal_overshoot_is_followed_inside_the_cone_of_the_stroke_s_end():
+    """A 45° stroke going on along its diagonal is followed to the branch's end; a straight
+    branch leaving a stroke whose end turns 45° down is left some 10 px after the end, where
+    it leaves the 30° cone (widened by the 3 px corridor) around that end's tangent (taken
+    over its last 8 px), well before the branch ends."""
+    diag = _graph([(10 + i, 10 + i) for i in range(36)])
+    path = np.array([_node(diag, 10 + i, 10 + i) for i in range(5, 20)])
+    stroke = np.c_[np.arange(15.5, 30.5), np.arange(15.5, 30.5)]
+    out = _cells(diag, segment._prolong_along_branch(diag, path, 100.0, stroke, 3.0))
+    assert out[0] == (10, 10) and out[-1] == (45, 45)
+    g = _graph(_row(20, 10, 60))
+    bends = np.r_[_line(20.5, 40.5, 20.5), np.c_[np.arange(41.5, 46.5), np.arange(21.5, 26.5)]]
+    end = _prolonged(g, range(20, 41), stroke=bends)[-1]
+    assert (20, 46) <= end <= (20, 57)
