@@ -414,6 +414,18 @@ def test_a_writing_s_status():
     np.testing.assert_array_equal(_writing([found], homography=h).pixel_to_box, h)
 
 
+@pytest.mark.parametrize("name, why", [("white", "the image holds no ink"),
+                                       ("specks", "the page holds only specks, no writing")])
+def test_a_blank_page_says_why_in_its_frame(refs, name, why):
+    page = np.full((400, 400), 255, np.uint8)
+    if name == "specks":
+        for u, v in ((40, 50), (300, 120), (200, 330)):
+            cv2.circle(page, (u, v), 1, 40, -1)
+    w = extract_writing(page, refs["口"], frame="ink")
+    assert w.no_ink and w.frame == "ink"
+    assert w.statuses[0].reason.startswith(f"no ink: {why}; if the participant wrote")
+
+
 def test_a_page_without_writing_has_every_stroke_missing_and_says_why(refs):
     ref = refs["口"]
     h = np.diag([2.0, 2.0, 1.0])
@@ -553,6 +565,18 @@ def test_an_evenly_lit_page_is_thresholded_by_otsu_with_its_contrast():
     np.testing.assert_array_equal(b.ink, img < 128)
     assert b.contrast == pytest.approx(1 - 51 / 230, abs=0.01)
     assert b.lighting_spread == pytest.approx(0.0, abs=0.01)
+
+
+def test_otsu_s_class_means_and_the_missing_class_of_a_page_of_one_grey():
+    two = np.full((9, 9), 0.8, np.float32)  # an odd number of pixels
+    two[:3] = 0.2
+    assert segment._otsu(two) == (pytest.approx(0.2), pytest.approx(0.2), pytest.approx(0.8))
+    # one grey: no pixel is above the threshold (0) but black; no dark class but for black,
+    # taken as black ink on that paper, or black paper (1) under black
+    assert segment._otsu(np.full((8, 8), 0.5, np.float32)) == (0.0, 0.0, pytest.approx(128 / 255))
+    assert segment._otsu(np.zeros((8, 8), np.float32)) == (0.0, 0.0, 1.0)
+    odd = _bars(shape=(127, 127), ink=51, paper=230)
+    np.testing.assert_array_equal(segment.binarise_ink(to_grey(odd), CFG).ink, odd < 128)
 
 
 def test_a_page_lit_from_one_side_is_thresholded_against_its_paper():
@@ -796,6 +820,13 @@ def test_short_spurs_are_extra_ink_only_if_they_reach_far_for_their_width():
     assert _unexplained(_row(24, 20, 31), radius=4.0)[0] == 12.0
     assert _unexplained(_row(24, 20, 29), radius=4.0)[0] == 10.0  # exactly extra_ink_px
     assert _unexplained(_row(24, 20, 28), radius=4.0)[0] == 0.0
+    # skeleton 3 px from a found stroke is explained by it
+    assert _unexplained(_row(23, 10, 49)) == (0.0, [], set())
+    # a spur reaching exactly 0.6 × extra_ink_px (6 px) is extra
+    assert _unexplained([(r, 30) for r in range(24, 27)])[0] == 3.0
+    # an ignored spur does not end the search: a bar further on is still found
+    spur_above = [(r, 30) for r in range(14, 17)]
+    assert _unexplained(spur_above + _row(35, 10, 29), radius=4.0)[0] == 20.0
 
 
 def test_a_hook_at_a_stroke_s_end_is_not_extra_with_end_hooks():
@@ -805,6 +836,20 @@ def test_a_hook_at_a_stroke_s_end_is_not_extra_with_end_hooks():
     assert _unexplained(hook, end_hooks=True) == (0.0, [], set())
     away = [(r, 30) for r in range(24, 29)]  # as short, but off the stroke's ends
     assert _unexplained(away, end_hooks=True)[0] == 5.0
+    # hooks are a photo's: by default a hook is extra ink
+    g = _graph(MAIN + hook)
+    found = [g.uv[[_node(g, r, c) for r, c in MAIN]]]
+    assert segment._unexplained(g, np.zeros(g.shape, np.float32), found,
+                                [_line(10.5, 49.5, 20.5)], CFG)[0] == 5.0
+    # a hook is shorter than extra_ink_px and starts within 5 px of the stroke's end
+    long_hook = [(r, 50) for r in range(22, 33)]  # 10 px beyond 3 px from the stroke
+    assert _unexplained(long_hook, end_hooks=True)[0] == 10.0
+    at_5 = [(r, 49) for r in range(25, 29)]  # its first pixel 5 px below the end
+    assert _unexplained(at_5)[0] == 4.0 and _unexplained(at_5, end_hooks=True)[0] == 0.0
+    at_6 = [(r, 49) for r in range(26, 30)]
+    assert _unexplained(at_6, end_hooks=True)[0] == 4.0
+    # a hook does not end the search: an extra bar further on is still found
+    assert _unexplained(hook + _row(35, 10, 29), end_hooks=True)[0] == 20.0
 
 
 def test_skeleton_without_found_strokes_is_all_unexplained():
