@@ -1125,3 +1125,16 @@ def test_a_diagonal_overshoot_is_followed_inside_the_cone_of_the_stroke_s_end():
     bends = np.r_[_line(20.5, 40.5, 20.5), np.c_[np.arange(41.5, 46.5), np.arange(21.5, 26.5)]]
     end = _prolonged(g, range(20, 41), stroke=bends)[-1]
     assert (20, 46) <= end <= (20, 57)
+
+
+def test_an_end_is_prolonged_by_at_most_its_half_width_plus_1_px_and_a_junction_not_at_all():
+    """Inside a wide blob of ink the march is capped: r + 1 px, less the margin; an end of
+    radius 0 (on another stroke) stays where it is, whatever the margin."""
+    ink = np.zeros((64, 64), bool)
+    ink[10:50, 5:60] = True
+    pts = _line(20.0, 40.0, 30.0)
+    np.testing.assert_array_equal(segment._extend_ends(pts, ink, [0.0, 0.0], 0.5), pts)
+    out = segment._extend_ends(pts, ink, [1.0, 1.0], 0.5)
+    np.testing.assert_allclose(out[[0, -1]], [[20.0 - 1.5, 30.0], [40.0 + 1.5, 30.0]])
+    out = segment._extend_ends(pts, ink, [2.0, 0.0], 0.5)
+    np.testing.assert_allclose(out[[0, -1]], [[20.0 - 2.5, 30.0], [40.0, 30.0]])
