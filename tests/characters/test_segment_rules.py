@@ -1022,8 +1022,8 @@ def test_entering_a_stroke_costs_twice_the_distance_plus_20_per_px_along_it():
     assert nodes.tolist() == [0, 1, 4]
     np.testing.assert_allclose(cost, [6.0, 184.0, 24 + 20 * (20 - np.sqrt(119))], atol=2.0)
     assert cost[0] == pytest.approx(6.0)
-    nodes, _ = segment._entry_costs(np.array([[10.0, 32.0], [10.0, 32.5]]), stroke, 12.0)
-    assert nodes.tolist() == [0]  # reach inclusive
+    nodes, cost = segment._entry_costs(np.array([[10.0, 32.0], [10.0, 32.5]]), stroke, 12.0)
+    assert nodes.tolist() == [0] and cost.tolist() == [24.0]  # reach inclusive
 
 
 def test_a_stroke_s_path_may_start_or_end_at_a_single_node():
