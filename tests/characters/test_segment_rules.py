@@ -359,6 +359,8 @@ def test_float_images_at_the_ends_of_the_range_and_the_smallest_side_are_accepte
     assert to_grey(np.zeros((8, 8))).max() == 0.0
     assert to_grey(np.ones((8, 8))).min() == 1.0
     assert to_grey(np.zeros((8, 8), np.uint8)).shape == (8, 8)
+    half = to_grey(np.full((8, 8), 0.5, np.float32))
+    assert half.dtype == np.float32 and (half == 0.5).all()
 
 
 # --------------------------------------------------------------------- results
@@ -594,6 +596,21 @@ def test_a_page_lit_from_one_side_is_thresholded_against_its_paper():
     assert segment.binarise_ink(grey, lenient).method == "otsu"
     assert segment.binarise_ink(grey, SegmentationConfig(uneven_lighting=spread - 0.01)
                                 ).method == "adaptive"
+    assert segment.binarise_ink(grey, SegmentationConfig(uneven_lighting=spread)).method \
+        == "otsu"  # adaptive only beyond the bound
+
+
+def test_the_lighting_spread_is_the_paper_s_1_to_99_percentile_range_over_the_contrast():
+    light = np.linspace(0.45, 1.0, 128)[None, :]
+    img = np.round(_bars(ink=51) * light).astype(np.uint8)
+    grey = to_grey(img)
+    b = segment.binarise_ink(grey, CFG)
+    assert 0.7 < b.contrast < 0.9
+    paper = segment._paper_brightness(grey)
+    spread = (np.percentile(paper, 99) - np.percentile(paper, 1)) / b.contrast
+    assert b.lighting_spread == pytest.approx(spread, rel=1e-6)
+    # a contrast just at the bound holds ink
+    assert segment.binarise_ink(grey, SegmentationConfig(min_contrast=b.contrast)).ink.any()
 
 
 def test_specks_are_dropped_by_their_share_of_all_ink():
@@ -617,8 +634,10 @@ def test_too_little_contrast_is_no_ink_and_too_much_ink_an_error():
     assert segment.binarise_ink(to_grey(faint), SegmentationConfig(min_contrast=0.09)).ink.any()
     dark = np.zeros((64, 64), np.uint8)
     dark[:, 40:] = 255  # 62.5 % ink
-    with pytest.raises(DataError, match="more than half of the image is ink"):
+    with pytest.raises(DataError) as e:
         segment.binarise_ink(to_grey(dark), CFG)
+    assert str(e.value) == ("more than half of the image is ink: expected dark writing on "
+                            "light paper (is the image inverted or badly exposed?)")
     half = np.zeros((64, 64), np.uint8)
     half[:, 32:] = 255
     assert segment.binarise_ink(to_grey(half), CFG).ink.mean() == 0.5
