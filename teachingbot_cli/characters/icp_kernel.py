@@ -19,6 +19,21 @@ from numba import njit
 
 
 @njit(cache=True, error_model="numpy")
+def _nearest(x, y, targets):
+    """Squared distance and index of the target nearest (x, y), first index on ties."""
+    best = np.inf
+    bj = 0
+    for k in range(targets.shape[0]):
+        dx = x - targets[k, 0]
+        dy = y - targets[k, 1]
+        dd = dx * dx + dy * dy
+        if dd < best:
+            best = dd
+            bj = k
+    return best, bj
+
+
+@njit(cache=True, error_model="numpy")
 def _nearest_both(mp, targets, d1, j1, d2, i2):
     """Squared distance and index of each point's nearest target (d1, j1) and of each target's
     nearest point (d2, i2), first index on ties."""
@@ -168,7 +183,7 @@ def icp(points, targets, start, iterations, cauchy, ridge, tol):
 @njit(cache=True, error_model="numpy")
 def shift(points, targets, max_shift, cauchy, iterations, tol):
     """``register.shift_stroke``'s loop: the translation of ``points`` onto ``targets``."""
-    n1, n2 = points.shape[0], targets.shape[0]
+    n1 = points.shape[0]
     tx = 0.0
     ty = 0.0
     for _ in range(iterations):
@@ -176,15 +191,7 @@ def shift(points, targets, max_shift, cauchy, iterations, tol):
         for i in range(n1):
             x = points[i, 0] + tx
             y = points[i, 1] + ty
-            best = np.inf
-            bj = 0
-            for k in range(n2):
-                dx = x - targets[k, 0]
-                dy = y - targets[k, 1]
-                dd = dx * dx + dy * dy
-                if dd < best:
-                    best = dd
-                    bj = k
+            best, bj = _nearest(x, y, targets)
             r = math.sqrt(best) / cauchy
             w = 1.0 / (1.0 + r * r)
             sw += w
