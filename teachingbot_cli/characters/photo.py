@@ -119,10 +119,9 @@ def prepare(image: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
 
 
 def _grey8(bgr: np.ndarray) -> np.ndarray:
+    """A float [0, 1] BGR picture as 8-bit grey."""
     import cv2
 
-    if bgr.dtype == np.uint8:
-        return cv2.cvtColor(bgr, cv2.COLOR_BGR2GRAY)
     return cv2.cvtColor(np.clip(bgr * 255 + 0.5, 0, 255).astype(np.uint8), cv2.COLOR_BGR2GRAY)
 
 
@@ -1035,18 +1034,11 @@ def _finish(w: segment.ExtractedWriting, h3: np.ndarray, det: dict) -> segment.E
 def _drop_dust(coverage: np.ndarray, min_px: float) -> np.ndarray:
     """Ink blobs of the S×S coverage spanning less than ``min_px`` are dust left by cleaning
     (pieces of printed lines, paper texture), not writing."""
-    import cv2
-
-    ink = (coverage >= 0.5).astype(np.uint8)
-    n, labels, stats, _ = cv2.connectedComponentsWithStats(ink, connectivity=8)
-    if n <= 1:
+    ink = coverage >= 0.5
+    kept, dropped = remove_specks(ink, min_px)
+    if not dropped:
         return coverage
-    extent = np.maximum(stats[:, cv2.CC_STAT_WIDTH], stats[:, cv2.CC_STAT_HEIGHT])
-    dust = extent < min_px
-    dust[0] = False
-    if not dust.any():
-        return coverage
-    return np.where(dust[labels], 0.0, coverage).astype(coverage.dtype)
+    return np.where(ink & ~kept, 0.0, coverage).astype(coverage.dtype)
 
 
 def _no_ink(reference: ReferenceCharacter, loc: Located, why: str) -> segment.ExtractedWriting:

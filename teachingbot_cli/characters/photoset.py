@@ -766,9 +766,11 @@ def _min_scale(h: np.ndarray, size: tuple[int, int]) -> float:
 # ---------------------------------------------------------------------------- scoring
 
 def _homography_apply(h: np.ndarray, pts: np.ndarray) -> np.ndarray:
-    p = np.asarray(pts, float)
-    q = p @ h[:2, :2].T + h[:2, 2]
-    return q / (p @ h[2, :2] + h[2, 2])[:, None]
+    """(n, 2) points mapped by a 3×3 homography (OpenCV's, not the pipeline's own)."""
+    import cv2
+
+    p = np.asarray(pts, np.float64).reshape(-1, 1, 2)
+    return cv2.perspectiveTransform(p, np.asarray(h, np.float64)).reshape(-1, 2)
 
 
 def score(case: Synthetic, writing, size: int = 128, tolerance: float = 0.03) -> dict:
