@@ -368,15 +368,9 @@ def refine_by_border(bgr: np.ndarray, image_to_box: np.ndarray, box_mm: float, s
         sel = (np.array(found) + m) * k
         vx, vy, px, py = cv2.fitLine(sel.astype(np.float32), cv2.DIST_HUBER, 0, 0.01, 0.01).ravel()
         fits.append((np.array([px, py], float), np.array([vx, vy], float)))
-    top, right, bottom, left = fits
-    corners = []
-    for (p, a), (q, b) in ((left, top), (top, right), (right, bottom), (bottom, left)):
-        mat = np.array([a, -b]).T
-        if abs(np.linalg.det(mat)) < 1e-9:
-            return None
-        t_, _ = np.linalg.solve(mat, q - p)
-        corners.append(p + t_ * a)
-    corners = np.array(corners)
+    corners = _corners(fits)  # top, right, bottom, left: TL, TR, BR, BL
+    if corners is None:
+        return None
     expected = (_BOX_CORNERS + m) * k
     if np.abs(corners - expected).max() > REFINE_MAX_SHIFT * k:
         return None
@@ -475,6 +469,12 @@ def _lines_of_sides(points: np.ndarray, quad: np.ndarray, band: float) -> np.nda
             sel = sel[:: len(sel) // 1500 + 1]
         vx, vy, x0, y0 = cv2.fitLine(sel.astype(np.float32), cv2.DIST_HUBER, 0, 0.01, 0.01).ravel()
         lines.append((np.array([x0, y0], float), np.array([vx, vy], float)))
+    return _corners(lines)
+
+
+def _corners(lines: list[tuple[np.ndarray, np.ndarray]]) -> np.ndarray | None:
+    """Where each of four fitted lines (point, direction) meets the one before it (the last
+    for the first), or None when two of them are parallel."""
     out = []
     for i in range(4):
         (p, u), (q, v) = lines[i - 1], lines[i]
