@@ -109,7 +109,7 @@ def paired_test(a, b, *, metric: str = "", names: tuple[str, str] = ("a", "b"),
                       ci_low=float(d.mean() - half), ci_high=float(d.mean() + half))
 
 
-def t_half_width(sd: float, n: int, confidence: float = 0.95) -> float:
+def t_half_width(sd: float, n: int, confidence: float) -> float:
     """Half the width of the t-interval of a mean of ``n`` values of sample SD ``sd``:
     t_{(1 + confidence) / 2, n − 1} · sd / √n."""
     from scipy import stats
