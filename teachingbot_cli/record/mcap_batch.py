@@ -12,12 +12,22 @@ result is byte-for-byte what ``add_message`` writes (a test compares the two); i
 The chunk's message index is kept the same way: ``mcap`` writes each (time, offset) entry with
 two Python calls (~1.5 µs a message); :class:`BlockMessageIndex` holds the entries as numpy
 blocks and writes them in one piece, the same bytes.
+
+The chunks' zstd level: ``mcap`` 1.x compresses a chunk with ``zstandard.compress(data)``, zstd's
+default level 3, and has no setting for it. :func:`use_chunk_zstd_level` gives its writer the
+level :data:`CHUNK_ZSTD_LEVEL` instead (for every ``mcap`` writer in the process): level 1 makes
+a session's chunks in half the time for 1 % more bytes (one quick-protocol session's 50 chunks,
+19.2 MB: 102 → 51 ms, 10.86 → 10.96 MB). The format, the CRCs and every decoded byte are
+unchanged; any zstd reader reads either level.
 """
 
 from __future__ import annotations
 
 import numpy as np
 from mcap.records import MessageIndex, Opcode
+
+#: zstd level of the recordings' chunks (see the module docstring)
+CHUNK_ZSTD_LEVEL = 1
 
 MESSAGE_OPCODE = 0x05
 _HEADER = 1 + 8 + 2 + 4 + 8 + 8  # opcode, record length, channel, sequence, log, publish
@@ -130,3 +140,33 @@ def add_fixed_messages(writer, channel_id: int, log_times: np.ndarray, payloads:
         builder.num_messages += j - i
         maybe_finalize()
         i = j
+
+
+class _LevelledZstd:
+    """The ``zstandard`` module as ``mcap.writer`` sees it, with ``compress`` at one level."""
+
+    def __init__(self, module, level: int):
+        self.module, self.level = module, int(level)
+
+    def compress(self, data, level: int | None = None) -> bytes:
+        # zstandard.compress makes its own compressor per call, so this is thread-safe
+        return self.module.compress(data, self.level if level is None else level)
+
+    def __getattr__(self, name: str):
+        return getattr(self.module, name)
+
+
+def use_chunk_zstd_level(level: int = CHUNK_ZSTD_LEVEL) -> bool:
+    """Make ``mcap``'s writer compress zstd chunks at ``level``; False (nothing changed, level 3
+    stays) if the installed ``mcap`` does not compress through a module-level ``zstandard``."""
+    import mcap.writer as mcap_writer
+
+    z = getattr(mcap_writer, "zstandard", None)
+    if z is None or not callable(getattr(z, "compress", None)):
+        return False
+    if isinstance(z, _LevelledZstd):
+        if z.level == level:
+            return True
+        z = z.module
+    mcap_writer.zstandard = _LevelledZstd(z, level)
+    return True

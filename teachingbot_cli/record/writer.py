@@ -41,7 +41,7 @@ from teachingbot_cli.characters.types import Waypoints
 from teachingbot_cli.errors import naming_path
 from teachingbot_cli.record import samples as sample_codec
 from teachingbot_cli.record import schemas, topics
-from teachingbot_cli.record.mcap_batch import add_fixed_messages
+from teachingbot_cli.record.mcap_batch import add_fixed_messages, use_chunk_zstd_level
 
 PARTIAL_SUFFIX = ".partial"
 
@@ -149,6 +149,8 @@ class WritingRecorder:
                 "none": CompressionType.NONE}
         if compression not in comp:
             raise ValueError(f"compression {compression!r}: use one of {', '.join(comp)}")
+        if compression == "zstd":
+            use_chunk_zstd_level()
         self.partial_path.parent.mkdir(parents=True, exist_ok=True)
         self._file = open(self.partial_path, "wb")  # noqa: SIM115 - closed in close()/abandon()
         self._hashed = _HashingWriter(self._file)

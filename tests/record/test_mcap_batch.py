@@ -60,3 +60,64 @@ def test_batch_file_reads_back():
     msgs = list(make_reader(io.BytesIO(data)).iter_messages(topics=["/control/state"]))
     assert len(msgs) == 2000
     assert [m.sequence for _, _, m in msgs] == list(range(2000))
+
+
+def _chunks(data: bytes):
+    from mcap.records import Chunk
+    from mcap.stream_reader import StreamReader
+
+    return [r for r in StreamReader(io.BytesIO(data), emit_chunks=True).records
+            if isinstance(r, Chunk)]
+
+
+def test_recordings_chunks_are_zstd_at_the_chosen_level(tmp_path):
+    """A recorded writing's chunks are zstd at CHUNK_ZSTD_LEVEL (not mcap's level 3), hold
+    the bytes their CRC names, and the file reads back whole."""
+    import zlib
+
+    import zstandard
+    from mcap.reader import make_reader
+
+    from teachingbot_cli.record.mcap_batch import CHUNK_ZSTD_LEVEL
+    from tests.record.conftest import write_full
+
+    w = write_full(tmp_path / "w.mcap", n=6000, chunk_size=1 << 18)
+    data = w.path.read_bytes()
+    chunks = _chunks(data)
+    assert len(chunks) >= 2 and all(c.compression == "zstd" for c in chunks)
+    for c in chunks:
+        raw = zstandard.ZstdDecompressor().decompress(c.data, max_output_size=c.uncompressed_size)
+        assert len(raw) == c.uncompressed_size and zlib.crc32(raw) == c.uncompressed_crc
+        assert c.data == zstandard.compress(raw, CHUNK_ZSTD_LEVEL)
+    big = max(chunks, key=lambda c: c.uncompressed_size)
+    raw = zstandard.decompress(big.data)
+    assert zstandard.compress(raw, 3) != big.data  # the level did change what is written
+    msgs = list(make_reader(io.BytesIO(data)).iter_messages(topics=["/control/state"]))
+    assert len(msgs) == 6000
+
+
+def test_chunk_level_leaves_a_writer_without_module_zstandard_alone(monkeypatch):
+    import mcap.writer as mcap_writer
+
+    from teachingbot_cli.record.mcap_batch import use_chunk_zstd_level
+
+    monkeypatch.setattr(mcap_writer, "zstandard", None)
+    assert use_chunk_zstd_level(1) is False
+    assert mcap_writer.zstandard is None
+
+
+def test_chunk_level_is_set_once_and_can_be_changed(monkeypatch):
+    import mcap.writer as mcap_writer
+    import zstandard
+
+    from teachingbot_cli.record.mcap_batch import use_chunk_zstd_level
+
+    monkeypatch.setattr(mcap_writer, "zstandard", zstandard)
+    payload = bytes(range(256)) * 4000
+    assert use_chunk_zstd_level(1) and use_chunk_zstd_level(1)
+    assert mcap_writer.zstandard.module is zstandard  # not wrapped twice
+    assert mcap_writer.zstandard.compress(payload) == zstandard.compress(payload, 1)
+    assert use_chunk_zstd_level(5)
+    assert mcap_writer.zstandard.module is zstandard
+    assert mcap_writer.zstandard.compress(payload) == zstandard.compress(payload, 5)
+    assert mcap_writer.zstandard.ZstdDecompressor is zstandard.ZstdDecompressor
