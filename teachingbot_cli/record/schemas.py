@@ -319,8 +319,10 @@ SCHEMAS: dict[str, dict[str, Any]] = {
 }
 
 
+@cache
 def schema_bytes(name: str) -> bytes:
-    """The JSON Schema of ``name`` as stored in the MCAP schema record."""
+    """The JSON Schema of ``name`` as stored in the MCAP schema record (made once per name:
+    each writing's file stores about six)."""
     return json.dumps(SCHEMAS[name], ensure_ascii=False, separators=(",", ":")).encode()
 
 
