@@ -67,7 +67,7 @@ refused before it is decoded (a small PNG can declare 30000 × 30000 and take 18
 MAX_IMAGE_BYTES = 256 * 2**20
 """Largest image file read (bytes)."""
 MIN_SIDE = 8
-BOX_ASPECT_TOLERANCE = 0.1
+BOX_ASPECT_TOLERANCE = 0.1  # frame 'box': the longer side at most 10 % longer than the shorter
 MIN_LINE_WIDTH_PX = 2.0  # thinner pen lines are thickened before down-sampling
 ENDPOINT_WEIGHT = 2.0  # cost per px of starting/ending a stroke away from its registered stroke
 LENGTH_TOLERANCE = 0.15  # long strokes may stray 15 % of their length and still count as near
@@ -303,7 +303,7 @@ def normalise(ink: np.ndarray, size: int, frame: Frame,
 
     h, w = ink.shape
     if frame == "box":
-        if abs(w / h - 1.0) > BOX_ASPECT_TOLERANCE:
+        if abs(w - h) > BOX_ASPECT_TOLERANCE * min(w, h):  # not w / h: 110 / 100 - 1 > 0.1
             raise DataError(f"the image is {w}×{h}: frame 'box' expects the square character "
                             "box (crop it to the box, or use frame 'ink' for a photo)")
         sx, sy = size / w, size / h

@@ -650,16 +650,19 @@ def test_the_mean_line_width_of_a_band():
     assert segment._line_width(np.zeros((8, 8), bool)) == 0.0
 
 
-def test_a_box_image_may_be_less_than_10_percent_off_square():
+def test_a_box_image_may_be_up_to_10_percent_off_square():
     ink = np.zeros((100, 109), bool)
     ink[40:60, 20:90] = True
     cov, tr = segment.normalise(ink, 128, "box")
     np.testing.assert_allclose(tr, [[128 / 109, 0, 0], [0, 1.28, 0]])
     assert segment.normalise(ink.T.copy(), 128, "box")[1][0, 0] == pytest.approx(1.28)
-    with pytest.raises(DataError) as e:
-        segment.normalise(np.zeros((100, 111), bool), 128, "box")
-    assert str(e.value) == ("the image is 111×100: frame 'box' expects the square character box "
-                            "(crop it to the box, or use frame 'ink' for a photo)")
+    for h, w in ((100, 110), (110, 100), (1000, 1100)):  # exactly 10 % off: still a box
+        assert segment.normalise(np.zeros((h, w), bool), 128, "box")[1][0, 0] == 128 / w
+    for h, w in ((100, 111), (111, 100)):  # the same rule whichever side is the longer
+        with pytest.raises(DataError) as e:
+            segment.normalise(np.zeros((h, w), bool), 128, "box")
+        assert str(e.value) == (f"the image is {w}×{h}: frame 'box' expects the square character "
+                                "box (crop it to the box, or use frame 'ink' for a photo)")
     with pytest.raises(DataError) as e:
         segment.normalise(ink, 128, "page")
     assert str(e.value) == "unknown frame 'page': use 'box' or 'ink'"
