@@ -11,8 +11,10 @@ yield ``(index, SessionResult)`` as sessions finish, forwarding the sessions' pr
   the *contents* of its protocol, participant and population files and of whatever the session
   folder already holds (a ``--resume``), runs the session in a temporary folder on the worker
   and sends the session's files back; the client holds the session's lock
-  (:mod:`~teachingbot_cli.study.lock`) while the task runs and writes the files into the output
-  folder in one step (a folder is either absent, its earlier state, or the finished session). A worker that
+  (:mod:`~teachingbot_cli.study.lock`) while the task runs (the holder of a stale lock it took
+  over goes with the task, so the worker's session logs the takeover as a local run does) and
+  writes the files into the output folder in one step (a folder is either absent, its earlier
+  state, or the finished session). A worker that
   dies loses only the session it was running: the scheduler runs that task again on another
   worker from the same inputs, and since a simulated session is a pure function of its files
   and seeds (simulated clock, derived random streams), the re-run gives the same files.
@@ -23,6 +25,7 @@ Simulated participants only on Dask: a person's session needs the lab's robot an
 
 from __future__ import annotations
 
+import json
 import os
 import shutil
 import tempfile
@@ -143,6 +146,9 @@ class PortableJob:
     rel_folder: str  #: the session folder relative to the job's output folder
     job: Any  #: the SessionJob (paths are rewritten on the worker)
     topic: str
+    #: the runner the session's lock file named when the client took the lock over (a runner
+    #: that is gone), so that the worker's session logs it as a local run would; else None
+    lock_previous: dict[str, Any] | None = None
 
 
 def portable(job, topic: str) -> PortableJob:
@@ -211,6 +217,10 @@ def run_portable(pj: PortableJob) -> dict[str, Any]:
             f = folder / name
             f.parent.mkdir(parents=True, exist_ok=True)
             f.write_bytes(data)
+        if pj.lock_previous is not None:  # the session takes it over here and says so
+            folder.mkdir(parents=True, exist_ok=True)
+            (folder / LOCK_NAME).write_text(json.dumps(pj.lock_previous) + "\n",
+                                            encoding="utf-8")
         job = replace(pj.job, protocol_path=str(proto), participant_path=str(ppath),
                       out=str(out))
         try:
@@ -304,6 +314,8 @@ def iter_dask(jobs_list: Sequence[Any], scheduler: str, progress: Progress,
     try:  # this process is the sessions' runner of record: it holds their locks meanwhile
         for i, (j, pj) in enumerate(zip(jobs_list, portables, strict=True)):
             locks[i] = SessionLock(Path(j.out) / pj.rel_folder).acquire()
+            if locks[i].previous is not None:
+                portables[i] = replace(pj, lock_previous=locks[i].previous.to_json())
     except BaseException:
         for lock in locks.values():
             lock.release()

@@ -102,3 +102,27 @@ def test_the_lock_of_a_killed_runner_is_taken_over_and_logged(tmp_path, tiny_pro
     assert len(events) == 1 and events[0].data["pid"] == holder.pid, events
     assert "no longer running" in events[0].reason
     assert json.loads((folder / "session.lock").read_text())["pid"] == os.getpid()
+
+
+def test_a_lock_taken_over_for_a_dask_worker_is_logged_in_the_session(tb, tmp_path,
+                                                                        tiny_protocol_path):
+    """With --scheduler the client takes the lock over, the worker runs the session: the
+    manifest still says whose lock was taken over, as a local run's does."""
+    pytest.importorskip("distributed", reason="needs the [cluster] extra (in [dev])")
+    out = tmp_path / "runs"
+    folder = out / "tiny" / PARTICIPANT.stem
+    gone = subprocess.run([sys.executable, "-c", "import os; print(os.getpid())"],
+                          capture_output=True, text=True, check=True)
+    dead = int(gone.stdout)
+    folder.mkdir(parents=True)
+    (folder / "session.lock").write_text(json.dumps(
+        {"pid": dead, "host": socket.gethostname(), "since": "2026-01-01T00:00:00+00:00",
+         "command": "tb session run"}) + "\n", encoding="utf-8")
+    res = tb("session", "run", "--protocol", str(tiny_protocol_path), "--participant",
+             str(PARTICIPANT), "--out", str(out), "--resume", "--scheduler", "local:1")
+    assert res.exit_code == 0, res.stderr
+    manifest = load_manifest(folder)
+    assert manifest.status == "complete" and check_files(folder, manifest) == []
+    events = [e for e in manifest.operator_events if e.kind == "lock_taken_over"]
+    assert len(events) == 1 and events[0].data["pid"] == dead, events
+    assert "no longer running" in events[0].reason
