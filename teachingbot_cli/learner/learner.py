@@ -43,10 +43,21 @@ class CharacterState:
     engagement: float
     writings: int = 0
     history: list[dict[str, Any]] = field(default_factory=list)
+    #: (the deviation list, its lists): what the snapshot of an unchanged deviation reuses
+    _listed: tuple[list[np.ndarray], list] | None = field(default=None, repr=False,
+                                                           compare=False)
 
     def plan(self) -> list[np.ndarray]:
         """P_s = P_s^prior + D_s."""
         return [p + d for p, d in zip(self.prior, self.deviation, strict=True)]
+
+    def deviation_lists(self) -> list:
+        """D_s as nested lists (JSON), made again only when ``deviation`` is a new list: every
+        update assigns one (a session snapshots all its characters after each writing, and
+        all but one are unchanged)."""
+        if self._listed is None or self._listed[0] is not self.deviation:
+            self._listed = (self.deviation, [d.tolist() for d in self.deviation])
+        return self._listed[1]
 
 
 @dataclass(frozen=True)
@@ -178,7 +189,7 @@ class SimulatedLearner:
             "seed": self.seed,
             "params": self.params_digest(),
             "characters": {
-                c: {"deviation": [d.tolist() for d in st.deviation],
+                c: {"deviation": st.deviation_lists(),
                     "engagement": st.engagement, "writings": st.writings,
                     "history": st.history}
                 for c, st in self._chars.items()

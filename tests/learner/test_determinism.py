@@ -101,6 +101,21 @@ def test_snapshot_and_restore_continue_bit_for_bit(make_learner, paper_protocol)
         json.dumps(whole.snapshot(), sort_keys=True)
 
 
+def test_every_snapshot_holds_the_deviations_of_that_moment(make_learner, paper_protocol):
+    """Taken after each writing (as a session does), each snapshot's deviations are the
+    learner's current ones, the changed character's and the others' alike."""
+    lr = make_learner("P0-2")
+    lr.character("田")
+    seen = []
+    for step in STEPS:
+        _session(lr, paper_protocol, [step])
+        snap = json.loads(json.dumps(lr.snapshot()))
+        for c, doc in snap["characters"].items():
+            assert doc["deviation"] == [d.tolist() for d in lr.character(c).deviation], (step, c)
+        seen.append(json.dumps(snap["characters"]["口"]["deviation"]))
+    assert len(set(seen)) > 3  # the deviations did move between snapshots
+
+
 def test_restore_refuses_a_snapshot_of_someone_else_or_other_parameters(make_learner):
     snap = make_learner("P0-2").snapshot()
     with pytest.raises(DataError, match="made for participant P0-2"):
