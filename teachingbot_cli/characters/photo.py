@@ -88,6 +88,8 @@ class Located:
     detection: dict = field(default_factory=dict)
     rotation_known: bool = False
     border_mask: bool = False
+    own_sheet: bool = False  # this project's printed sheet (a marker was seen): nothing
+    # printed inside its box shows in the ink map
 
 
 # --------------------------------------------------------------------------- helpers
@@ -268,6 +270,7 @@ def _from_markers(bgr, grey8, markers, box_mm, size, key, detection) -> Located:
             loc = _without_markers(bgr, grey8, box_mm, size, "auto", key, detection)
             if loc.frame == "box":
                 loc.frame = "markers"
+            loc.own_sheet = True
             _turn_by_marker(loc, fix.markers[0])
             return loc
         paper, h_box = placed
@@ -293,7 +296,8 @@ def _from_markers(bgr, grey8, markers, box_mm, size, key, detection) -> Located:
     box_img = _apply(np.linalg.inv(image_to_box), _BOX_CORNERS * size)
     detection["box_corners_px"] = np.round(box_img, 2).tolist()
     detection["turned_deg"] = _turn_of(image_to_box)
-    return Located("markers", work, to_work, _scale(size / WORK_PX), detection, True, True)
+    return Located("markers", work, to_work, _scale(size / WORK_PX), detection, True, True,
+                   True)
 
 
 _BOX_CORNERS = np.array([[0, 0], [1, 0], [1, 1], [0, 1]], float)
@@ -664,11 +668,19 @@ class InkMask:
     contrast: float
 
 
-def ink_mask(dark: np.ndarray, px_per_mm: float, min_contrast: float) -> InkMask | None:
+def ink_mask(dark: np.ndarray, px_per_mm: float, min_contrast: float,
+             follow_weak: bool = False) -> InkMask | None:
     """Hysteresis threshold of a darkness map; None when nothing stands ``min_contrast`` and
     six noise deviations out of the paper. (The legacy ``min_contrast`` of
     ``characters.segmentation`` is an Otsu class difference of a whole image and does not
-    apply to a flattened darkness map, where faint pencil under a shadow is ~0.1.)"""
+    apply to a flattened darkness map, where faint pencil under a shadow is ~0.1.)
+
+    Weak ink is kept within a pen's width of strong ink; with ``follow_weak`` every weak
+    blob that touches strong ink is kept whole (hysteresis by connectivity), so that a faint
+    pencil stroke that reaches the strong threshold only here and there is kept all along.
+    That is for paper with nothing printed in the ink map (this project's sheet, whose grid is
+    light red): on ruled or squared paper the weak ink would follow the printed lines across
+    the page."""
     import cv2
 
     d = cv2.GaussianBlur(dark.astype(np.float32), (0, 0), 0.8)
@@ -687,11 +699,17 @@ def ink_mask(dark: np.ndarray, px_per_mm: float, min_contrast: float) -> InkMask
     weak_t = max(med + 4 * noise, med + 0.45 * (strong_t - med), med + MIN_INK_CONTRAST)
     strong = d >= strong_t
     weak = d >= weak_t
-    # weak ink is kept only next to strong ink (at most a pen's width away)
-    grow = max(1, int(round(0.8 * px_per_mm)))
-    near = cv2.dilate(strong.astype(np.uint8), cv2.getStructuringElement(
-        cv2.MORPH_ELLIPSE, (2 * grow + 1, 2 * grow + 1))) > 0
-    ink = strong | (weak & near)
+    if follow_weak:  # every weak blob that holds strong ink
+        n, labels = cv2.connectedComponents(weak.astype(np.uint8), connectivity=8)
+        keep = np.zeros(n, bool)
+        keep[labels[strong]] = True
+        keep[0] = False
+        ink = strong | keep[labels]
+    else:  # weak ink only next to strong ink (at most a pen's width away)
+        grow = max(1, int(round(0.8 * px_per_mm)))
+        near = cv2.dilate(strong.astype(np.uint8), cv2.getStructuringElement(
+            cv2.MORPH_ELLIPSE, (2 * grow + 1, 2 * grow + 1))) > 0
+        ink = strong | (weak & near)
     contrast = float(np.percentile(d[ink], 90)) - med if ink.any() else 0.0
     if contrast < min_contrast:
         return None
@@ -917,7 +935,7 @@ def extract_photo(image: np.ndarray, reference: ReferenceCharacter, box_mm: floa
     band = int(round((BORDER_MASK if loc.border_mask else 0.02) * max(hh, ww)))
     if band > 0:
         dark[:band], dark[-band:], dark[:, :band], dark[:, -band:] = 0, 0, 0, 0
-    m = ink_mask(dark, px_mm, MIN_INK_CONTRAST)
+    m = ink_mask(dark, px_mm, MIN_INK_CONTRAST, follow_weak=loc.own_sheet)
     if m is None:
         return _no_ink(reference, loc, "nothing darker than the paper in the box")
     ink = m.ink
