@@ -211,7 +211,7 @@ def locate(image: np.ndarray, box_mm: float, size: int, frame: str = "auto",
         detection["method"] = "image is the box"
         return Located("box", work, to_work, _scale(size / WORK_PX), detection)
     if frame in ("auto", "markers"):
-        markers = sheet.detect_markers(grey8)
+        markers = sheet.detect_markers(grey8, box_mm)
         detection["markers"] = [m.as_dict() for m in markers]
         if markers:
             return _from_markers(bgr, grey8, markers, box_mm, size, key, detection)
@@ -1181,7 +1181,7 @@ def read_labels(image: np.ndarray, box_mm: float, size: int = 128) -> list[sheet
     """The sheet labels a picture shows: through the markers when they are seen (exact, fast),
     else by searching the picture for a QR code."""
     _, grey8 = prepare(image)
-    markers = sheet.detect_markers(grey8)
+    markers = sheet.detect_markers(grey8, box_mm)
     if markers:
         return _marked_labels(grey8, markers, box_mm, size)
     lab = sheet.decode_label(sheet.shrink(grey8, 2000 / max(grey8.shape)))
@@ -1216,7 +1216,7 @@ def check_view(image: np.ndarray, box_mm: float, min_sharpness: float) -> ViewCh
     import cv2
 
     bgr, grey8 = prepare(image)
-    markers = sheet.detect_markers(grey8)
+    markers = sheet.detect_markers(grey8, box_mm)
     fix = None
     if markers:
         slot = max({m.slot for m in markers}, key=lambda s: sum(m.slot == s for m in markers))

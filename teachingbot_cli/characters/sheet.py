@@ -439,10 +439,17 @@ def _detector():
         getattr(cv2.aruco, ARUCO_DICT)), params)
 
 
-def detect_markers(grey: np.ndarray) -> list[Marker]:
+def detect_markers(grey: np.ndarray, box_mm: float | None = None) -> list[Marker]:
     """The sheet markers in a uint8 grey image (looked for at about ``DETECT_SIDE`` px, corners
     refined on the full image). A marker id seen twice (two sheets in one photo) keeps the
-    larger."""
+    larger.
+
+    With ``box_mm`` (the box size the sheet was printed for), a box whose markers were not all
+    found has the missing ones looked for where the layout puts them (OpenCV's
+    ``refineDetectedMarkers`` with the box's four markers as a board): among the candidate
+    squares the search rejected, one lying there whose cells read as that marker's, within a
+    looser bit error than a marker found anywhere may have (a blurred marker's thin white cells
+    turn grey)."""
     import cv2
 
     h, w = grey.shape
@@ -453,11 +460,16 @@ def detect_markers(grey: np.ndarray) -> list[Marker]:
         small = cv2.pyrDown(small)
     scale = small.shape[1] / w
     detector = _detector()
-    corners, ids, _ = detector.detectMarkers(small)
+    corners, ids, rejected = detector.detectMarkers(small)
+    if box_mm is not None:
+        corners, ids = _refine_by_layout(detector, small, corners, ids, rejected, box_mm)
     seen = [] if ids is None else list(zip(corners, ids.ravel(), strict=True))
     if len(seen) % MARKERS_PER_BOX and scale < 1:
         # some of a box's markers are missing: small or blurred ones show at full size
-        more, more_ids, _ = detector.detectMarkers(grey)
+        more, more_ids, more_rejected = detector.detectMarkers(grey)
+        if box_mm is not None:
+            more, more_ids = _refine_by_layout(detector, grey, more, more_ids, more_rejected,
+                                               box_mm)
         if more_ids is not None and len(more_ids) > len(seen):
             seen = list(zip(more, more_ids.ravel(), strict=True))
             scale = 1.0
@@ -479,6 +491,30 @@ def detect_markers(grey: np.ndarray) -> list[Marker]:
                 cv2.contourArea(old.corners.astype(np.float32)):
             found[m.id] = m
     return sorted(found.values(), key=lambda m: m.id)
+
+
+def _refine_by_layout(detector, image: np.ndarray, corners, ids, rejected, box_mm: float):
+    """``detectMarkers``' result with the missing markers of each partly seen box recovered
+    from the rejected candidates where the box's layout puts them (see :func:`detect_markers`).
+    """
+    import cv2
+
+    if ids is None or not len(rejected):
+        return corners, ids
+    geo = box_geometry(box_mm)
+    dictionary = detector.getDictionary()
+    for slot in sorted({int(i) // MARKERS_PER_BOX for i in ids.ravel()}):
+        mine = [int(i) for i in ids.ravel() if int(i) // MARKERS_PER_BOX == slot]
+        if len(mine) >= MARKERS_PER_BOX or slot >= MAX_SLOTS:
+            continue
+        board = cv2.aruco.Board(
+            [np.c_[geo.markers[r], np.zeros(4)].astype(np.float32) for r in range(MARKERS_PER_BOX)],
+            dictionary, np.arange(MARKERS_PER_BOX * slot, MARKERS_PER_BOX * (slot + 1)))
+        corners, ids, rejected, _ = detector.refineDetectedMarkers(
+            image, board, corners, ids, rejected)
+        if not len(rejected):
+            break
+    return corners, ids
 
 
 @dataclass(frozen=True)
