@@ -23,7 +23,7 @@ SHORT = {  # (family, markers): held-out strokes passed, as measured
     ("scan", "plain"): None,
     ("photo", "markers"): "98.5 %",
     ("photo", "plain"): "91.1 %",
-    ("hard", "markers"): "85.2 %",
+    ("hard", "markers"): "90.4 %",
     ("hard", "plain"): "45.2 %",
 }
 JUDGEMENT_SHORT = {  # (family, markers): the held-out judgement counts below 90 % / above 10 %
@@ -31,7 +31,7 @@ JUDGEMENT_SHORT = {  # (family, markers): the held-out judgement counts below 90
     ("photo", "plain"): "blank no_ink 8/9, missing 5/8, extra 7/9",
     ("photo", "markers"): "missing reported 7/8",
     ("hard", "plain"): "blank no_ink 4/9, missing 4/8, extra 7/9, false extra 15/45",
-    ("hard", "markers"): "extra reported 8/9, false extra 8/45",
+    ("hard", "markers"): "extra reported 8/9, false extra 5/45",
 }
 
 
