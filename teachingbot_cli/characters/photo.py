@@ -63,6 +63,7 @@ BORDER_MASK = 0.012  # share of the box side masked along its printed border
 PRINT_COLOUR_TOL = 0.12  # ink on a printed line differs from the print by this in a channel,
 PRINT_DARKER_TOL = 0.15  # … or is this much darker
 PRINTED_LINE_MM = 1.5  # printed lines look thinner than this, blur included (pens are wider)
+LINE_WIDTH_PCT = 25  # a printed line's width: this percentile of its widths along it
 EDGE_BAND = 0.04  # blobs lying mostly this close to the box's edge are not writing
 ZOOM_BELOW = 0.6  # a writing whose ink box is below 0.6 of the reference's is zoomed
 GAP_PX = 8.0  # dry-pen gaps up to 8 px (S = 128: 12 mm of a 200 mm box) are bridged between
@@ -785,14 +786,17 @@ def remove_straight_lines(ink: np.ndarray, lines_bw: np.ndarray, min_len_px: flo
 
     A line is a Hough line of ``lines_bw`` (anything printed or written, :func:`line_map`)
     that runs, solid or dashed, from one edge of the picture to the other (within 3 %): it
-    covers at least 40 % of that span, and at least 30 % of each sixth of it (a stroke with other lines crossing its prolongation does not); and the ink
-    map shows it in at least four of the sixths (a coloured grid line, absent from the ink
-    map, is left alone even where a stroke runs along it). Its pixels are removed from the
-    ink where the ink is no wider than the line there, and only if the line is clearly
-    thinner than the writing (at most 0.7 of its mean width): a stroke that crosses a line or
-    runs along it keeps its own width, and with ``flat`` (the flattened colour picture) ink of
-    another colour than the print, or clearly darker, stays even where it is as thin as the
-    line. Lines wider than ``max_width_px`` are never print.
+    covers at least 40 % of that span, and at least 30 % of each sixth of it (a stroke with
+    other lines crossing its prolongation does not); and the ink map shows it in at least
+    four of the sixths (a coloured grid line, absent from the ink map, is left alone even
+    where a stroke runs along it). It is refitted to its printed pixels, its width is
+    measured across it (:func:`line_widths`: at half height, and its ink's), and it is cut
+    out of the ink only if it is clearly thinner than the writing (at most 0.7 of its mean
+    width) or lighter. Ink that runs across the line farther than the
+    line's own ink is wide stays — a stroke crossing it at any angle, or running along it
+    wider than it — and with ``flat`` (the flattened colour picture) ink of another colour
+    than the print (the direction of its channels' darkness), or clearly darker, stays even
+    where it is as thin as the line. Lines wider than ``max_width_px`` are never print.
     """
     import cv2
 
@@ -807,17 +811,22 @@ def remove_straight_lines(ink: np.ndarray, lines_bw: np.ndarray, min_len_px: flo
         return ink, 0
     lines = lines.reshape(-1, 2) * [2.0, 1.0]  # ρ back to full-size pixels
     grown = cv2.dilate(u8, np.ones((3, 3), np.uint8)) > 0
-    ink_grown = line_dist = None  # made when a line passes the first checks (most do not)
+    ink_grown = shade = None  # made when a line passes the first checks (most do not)
+    reach = max(6.0, 1.5 * max_width_px) if np.isfinite(max_width_px) else 8.0
     out = ink.copy()
     bands = np.zeros((h, w), bool)
+    taken = np.zeros((h, w), bool)  # the lines found so far (strongest first)
     removed = 0
-    candidates: list[tuple[np.ndarray, float, int]] = []
+    candidates: list[tuple[np.ndarray, float, float, np.ndarray]] = []
     done: list[tuple[float, float]] = []
-    for rho, theta in lines[:60]:
-        if any(abs(rho - r) < 4 and abs(theta - t) < 0.02 for r, t in done):
+    for rho, theta in lines[:400]:  # strongest first; a Hough line a little tilted off
+        c, sn = float(np.cos(theta)), float(np.sin(theta))  # a print is a rival of its own
+        mid = float(rho) - (c * w + sn * h) / 2  # the line's signed offset from the centre
+        # a line near one already looked at (its ρ moves with θ) is the same print
+        if any(_same_line((mid, float(theta)), seen) for seen in done):
             continue
-        done.append((float(rho), float(theta)))
-        c, sn = float(np.cos(theta)), float(np.sin(theta))
+        if len(candidates) >= 60:
+            break
         t = np.arange(-(h + w), h + w, 1.0)  # the line x·cos θ + y·sin θ = ρ at 1 px steps
         xs, ys = c * rho - t * sn, sn * rho + t * c
         inside = (xs >= 0) & (xs < w) & (ys >= 0) & (ys < h)
@@ -833,64 +842,95 @@ def remove_straight_lines(ink: np.ndarray, lines_bw: np.ndarray, min_len_px: flo
         parts = np.array_split(run, 6)  # solid or dashed all along, not a stroke + crossings
         if run.mean() < 0.4 or min(float(p.mean()) for p in parts) < 0.3:
             continue
-        # and in the ink along most of its length: a line the ink map does not show (a
-        # coloured grid) is no business of the ink, even where a stroke runs along it
-        if ink_grown is None:
-            ink_grown = cv2.dilate(ink.astype(np.uint8), np.ones((3, 3), np.uint8)) > 0
-        in_ink = np.array_split(ink_grown[ys, xs][idx[0]:idx[-1] + 1], 6)
-        if sum(float(p.mean()) >= 0.05 for p in in_ink) < 4:
-            continue
-        if line_dist is None:
-            line_dist = cv2.distanceTransform(u8, cv2.DIST_L2, 3)
-        # the line's width: twice the largest distance-to-edge across it, sample by sample
-        across = np.max([line_dist[np.clip(ys + int(round(o * c)), 0, h - 1),
-                                   np.clip(xs + int(round(o * sn)), 0, w - 1)]
-                         for o in range(-4, 5)], axis=0)
-        lw = max(1.0, 2.0 * float(np.median(across[idx[0]:idx[-1] + 1])))
-        k = int(2 * np.ceil(lw)) + 3
-        # the Hough line is ±2 px and ±½° off: refit it to its own pixels before cutting
-        near_line = np.zeros((h, w), np.uint8)
-        cv2.line(near_line, (int(xs[0]), int(ys[0])), (int(xs[-1]), int(ys[-1])), 1, 9)
-        own = np.argwhere((near_line > 0) & lines_bw & ~ink_grown)[:, ::-1].astype(np.float32)
+        # the Hough line is a few px and ±½° off (a wide print has many): refit it to the
+        # printed pixels within 4 px of it, twice, the second time robustly (a crossing
+        # stroke is a few among many; 300 of them are enough for a straight line)
         p0, p1 = np.array([xs[0], ys[0]], float), np.array([xs[-1], ys[-1]], float)
-        if len(own) > 20:
-            vx, vy, cx, cy = cv2.fitLine(own, cv2.DIST_HUBER, 0, 0.01, 0.01).ravel()
+        for robust in (False, True):
+            x0, y0 = np.clip(np.floor(np.minimum(p0, p1)).astype(int) - 5, 0, None)
+            x1, y1 = np.ceil(np.maximum(p0, p1)).astype(int) + 6
+            near_line = np.zeros((min(y1, h) - y0, min(x1, w) - x0), np.uint8)
+            cv2.line(near_line, (int(round(p0[0])) - x0, int(round(p0[1])) - y0),
+                     (int(round(p1[0])) - x0, int(round(p1[1])) - y0), 1, 9)
+            own = np.argwhere((near_line > 0) & lines_bw[y0:y1, x0:x1])[:, ::-1]
+            if len(own) <= 20:
+                break
+            own = (own[::max(1, len(own) // 300)] + [x0, y0]).astype(np.float32)
+            vx, vy, cx, cy = cv2.fitLine(own, cv2.DIST_HUBER if robust else cv2.DIST_L2,
+                                         0, 0.01, 0.01).ravel()
             d = np.array([vx, vy], float)
             c0 = np.array([cx, cy], float)
             p0 = c0 + d * float(np.dot(p0 - c0, d))
             p1 = c0 + d * float(np.dot(p1 - c0, d))
+        fit = _line_params(p0, p1, w, h)  # where the print is: its (offset, θ) is taken
+        if any(_same_line(fit, seen) for seen in done):
+            continue
+        done.append(fit)
+        # and in the ink along most of its length: a line the ink map does not show (a
+        # coloured grid) is no business of the ink, even where a stroke runs along it
+        if ink_grown is None:
+            ink_grown = cv2.dilate(ink.astype(np.uint8), np.ones((3, 3), np.uint8)) > 0
+        steps = np.linspace(0.0, 1.0, max(int(np.linalg.norm(p1 - p0)), 2))[:, None]
+        on = np.clip(np.rint(p0 + steps * (p1 - p0)).astype(int), 0, [w - 1, h - 1])
+        # the lines already taken are no evidence for this one (a stroke prolonged across
+        # ruled lines is not a line): it is judged where it crosses none of them
+        free = ~taken[on[:, 1], on[:, 0]]
+        if free.mean() < 0.5:
+            continue
+        lit = np.array_split(grown[on[:, 1], on[:, 0]][free], 6)
+        if np.mean(np.concatenate(lit)) < 0.4 or min(float(p.mean()) for p in lit) < 0.3:
+            continue
+        in_ink = np.array_split(ink_grown[on[:, 1], on[:, 0]][free], 6)
+        if sum(float(p.mean()) >= 0.05 for p in in_ink) < 4:
+            continue
+        if shade is None:
+            shade = line_shade(flat, lines_bw)
+        lw, ink_w = line_widths(shade, ink, p0, p1, reach, exclude=taken)
+        if not np.isfinite(lw) or lw > max_width_px:
+            continue  # wider than print (a stroke with its prolongation, say): not a line
+        # the ink of a thin line is no wider than the line and its blur (where the ink map
+        # shows the line only under a stroke lying on it, it would measure the stroke)
+        ink_w = min(ink_w, lw + 1.5)
+        k = int(np.ceil(ink_w)) + 4  # the line's ink, and the refit's error either side
         band = np.zeros((h, w), np.uint8)
         cv2.line(band, (int(round(p0[0])), int(round(p0[1]))),
                  (int(round(p1[0])), int(round(p1[1]))), 1, k)
-        candidates.append((band > 0, lw, k))
+        normal = np.array([-(p1 - p0)[1], (p1 - p0)[0]]) / max(float(np.linalg.norm(p1 - p0)), 1e-9)
+        candidates.append((band > 0, lw, ink_w, normal))
+        taken |= band > 0
     if not candidates:
         return ink, 0
-    ink_dist = cv2.distanceTransform(ink.astype(np.uint8), cv2.DIST_L2, 3)
-    on_lines = np.logical_or.reduce([b for b, _, _ in candidates])
+    ink_dist = cv2.distanceTransform(ink.astype(np.uint8), cv2.DIST_L2, 3)  # the writing's width
+    on_lines = np.logical_or.reduce([c[0] for c in candidates])
     rest = ink & ~on_lines
     writing_width = 4.0 * float(ink_dist[rest].mean()) if rest.sum() >= 20 else np.inf
     darkness = (1.0 - flat.max(axis=2)) if flat is not None else None
     writing_dark = float(np.median(darkness[rest])) if darkness is not None and \
         rest.sum() >= 20 else np.inf
-    for band, lw, k in candidates:
+    for band, lw, ink_w, normal in candidates:
         lighter = darkness is not None and \
             float(np.median(darkness[band & lines_bw])) <= 0.6 * writing_dark
         if lw > max_width_px or (lw > 0.7 * writing_width and not lighter):
             continue  # as wide and dark as the writing, or wider than print: not print
-        thick = cv2.dilate((ink_dist >= lw / 2 + 1.0).astype(np.uint8),
-                           np.ones((k, k), np.uint8)) > 0
         bands |= band
-        cut = band & ~thick & out
+        # ink that runs across the line farther than the line's own ink is wide is a stroke
+        # crossing it or lying along it wider than the line: an opening by a segment across
+        # the line keeps exactly that
+        runs = _runs_across(out, normal, ink_w + 2.0)
+        cut = band & out & ~runs
         if flat is not None and cut.any():
-            # ink of another colour or clearly darker than the print along the line stays
-            on_line = flat[band & lines_bw]
-            dk = 1.0 - on_line.max(axis=1)  # the print is most of the line; a stroke on it
-            base = on_line[dk <= np.percentile(dk, 70)]  # is the darkest part: left out
-            print_colour = np.median(base, axis=0)
-            print_dark = float(np.percentile(1.0 - base.max(axis=1), 90))
-            here = flat[cut]
-            other = (np.abs(here - print_colour).max(axis=1) > PRINT_COLOUR_TOL) | \
-                ((1.0 - here.max(axis=1)) > print_dark + PRINT_DARKER_TOL)
+            # ink of another colour or clearly darker than the print along the line stays;
+            # a colour is the direction of the darkness of its channels (the same for a
+            # blurred line's pale edge as for its core), the print's is the line's pixels'
+            line_px = band & lines_bw & ~runs
+            dk = 1.0 - flat[line_px if line_px.sum() >= 20 else cut]
+            tone = dk / np.maximum(np.linalg.norm(dk, axis=1, keepdims=True), 1e-6)
+            print_tone = np.median(tone, axis=0)
+            print_dark = float(np.percentile(dk.min(axis=1), 90))
+            here = 1.0 - flat[cut]
+            here_tone = here / np.maximum(np.linalg.norm(here, axis=1, keepdims=True), 1e-6)
+            other = (np.abs(here_tone - print_tone).max(axis=1) > PRINT_COLOUR_TOL) | \
+                (here.min(axis=1) > print_dark + PRINT_DARKER_TOL)
             keep = np.zeros_like(cut)
             keep[cut] = other
             cut &= ~keep
@@ -906,6 +946,108 @@ def remove_straight_lines(ink: np.ndarray, lines_bw: np.ndarray, min_len_px: flo
         printed[0] = False
         out &= ~printed[labels]
     return out, removed
+
+
+def _line_params(p0, p1, w: int, h: int) -> tuple[float, float]:
+    """The line through ``p0`` and ``p1`` as Hough's θ ∈ [0, π) and its signed offset from
+    the centre of a w × h picture (ρ less the centre's projection on the normal)."""
+    d = np.asarray(p1, float) - np.asarray(p0, float)
+    theta = float(np.arctan2(d[0], -d[1])) % np.pi  # the normal (cos θ, sin θ) ⊥ d
+    c, sn = np.cos(theta), np.sin(theta)
+    rho = float(p0[0] * c + p0[1] * sn)
+    return rho - (c * w + sn * h) / 2, theta
+
+
+def _same_line(a: tuple[float, float], b: tuple[float, float]) -> bool:
+    """Two lines as (offset from the centre, θ) within 4 px and 0.03 rad of each other (θ
+    near 0 and near π with opposite offsets are the same direction)."""
+    (ma, ta), (mb, tb) = a, b
+    if abs(ta - tb) > np.pi / 2:
+        tb, mb = tb + (np.pi if tb < ta else -np.pi), -mb
+    return abs(ma - mb) < 4 and abs(ta - tb) < 0.03
+
+
+def line_shade(flat: np.ndarray | None, lines_bw: np.ndarray) -> np.ndarray:
+    """What a printed line's width is measured on: the darkest channel's darkness of the
+    flattened picture (a line of any colour shows), or the line map itself without it."""
+    if flat is None:
+        return lines_bw.astype(np.float32)
+    return (1.0 - np.minimum(np.minimum(flat[..., 0], flat[..., 1]), flat[..., 2])
+            ).astype(np.float32)
+
+
+def line_widths(shade: np.ndarray, ink: np.ndarray, p0, p1, reach: float,
+                step: float = 0.5, exclude: np.ndarray | None = None) -> tuple[float, float]:
+    """A straight line's width measured *across* it, from ``p0`` to ``p1`` (x, y px): at
+    samples 2 px apart along it, the profile of ``shade`` on the line's normal within
+    ``reach`` px either side is read, and the line's width there is the run, around the
+    darkest point near the centre (±3 px: a detected line may be off its middle), of the
+    profile above half its height over the paper (full width at half maximum, blur
+    included); its ink width is the run of ``ink`` there. Returns a low percentile of each
+    over the samples where the line shows (``LINE_WIDTH_PCT``: a stroke crossing the line,
+    or running along it for most of its length, only widens it), or NaN when fewer than ten
+    do. Samples on ``exclude`` (other lines) are left out."""
+    import cv2
+
+    p0, p1 = np.asarray(p0, float), np.asarray(p1, float)
+    length = float(np.linalg.norm(p1 - p0))
+    if length < 20:
+        return np.nan, np.nan
+    d = (p1 - p0) / length
+    n = np.array([-d[1], d[0]])
+    s = np.arange(0.03 * length, 0.97 * length, 3.0)
+    o = np.arange(-reach, reach + step / 2, step)
+    pts = p0 + s[:, None, None] * d + o[None, :, None] * n  # samples × offsets × (x, y)
+    mx, my = pts[..., 0].astype(np.float32), pts[..., 1].astype(np.float32)
+    prof = cv2.remap(shade.astype(np.float32), mx, my, cv2.INTER_LINEAR,
+                     borderMode=cv2.BORDER_CONSTANT, borderValue=np.nan)
+    inked = cv2.remap(ink.astype(np.uint8), mx, my, cv2.INTER_NEAREST,
+                      borderMode=cv2.BORDER_CONSTANT, borderValue=0) > 0
+    inside = ~np.isnan(prof).any(axis=1)
+    if exclude is not None:
+        mid = p0 + s[:, None] * d
+        cx = np.clip(np.rint(mid[:, 0]).astype(int), 0, exclude.shape[1] - 1)
+        cy = np.clip(np.rint(mid[:, 1]).astype(int), 0, exclude.shape[0] - 1)
+        inside &= ~exclude[cy, cx]
+    prof, inked = prof[inside], inked[inside]
+    if len(prof) < 10:
+        return np.nan, np.nan
+    centre = np.abs(o) <= 3.0
+    m = np.flatnonzero(centre)[0] + np.argmax(prof[:, centre], axis=1)
+    rows = np.arange(len(prof))
+    base = prof.min(axis=1)
+    peak = prof[rows, m]
+    above = prof >= (base + 0.5 * (peak - base))[:, None]
+    width = _run_through(above, m) * step
+    ink_width = np.where(inked[rows, m], _run_through(inked, m), 0) * step
+    shows = peak - base > 0.03
+    if shows.sum() < 10:
+        return np.nan, np.nan
+    inks = inked[rows, m] & shows
+    lw = float(np.percentile(width[shows], LINE_WIDTH_PCT))
+    return lw, float(np.percentile(ink_width[inks], LINE_WIDTH_PCT)) if inks.sum() >= 10 else lw
+
+
+def _run_through(on: np.ndarray, m: np.ndarray) -> np.ndarray:
+    """Per row of ``on``, the length of the run of True through column ``m`` (0 if off)."""
+    idx = np.arange(on.shape[1])[None, :]
+    left = np.where(~on & (idx < m[:, None]), idx, -1).max(axis=1)
+    right = np.where(~on & (idx > m[:, None]), idx, on.shape[1]).min(axis=1)
+    return np.where(on[np.arange(len(m)), m], right - left - 1, 0)
+
+
+def _runs_across(mask: np.ndarray, normal: np.ndarray, length: float) -> np.ndarray:
+    """The pixels of ``mask`` on a run longer than ``length`` px along ``normal``: an opening
+    by a segment of that length in that direction."""
+    import cv2
+
+    L = int(np.ceil(length)) | 1
+    kernel = np.zeros((L + 2, L + 2), np.uint8)
+    c = (L + 1) / 2
+    a = np.asarray(normal, float) * (L - 1) / 2
+    cv2.line(kernel, (int(round(c - a[0])), int(round(c - a[1]))),
+             (int(round(c + a[0])), int(round(c + a[1]))), 1, 1)
+    return cv2.morphologyEx(mask.astype(np.uint8), cv2.MORPH_OPEN, kernel) > 0
 
 
 # -------------------------------------------------------------------------- extracting
