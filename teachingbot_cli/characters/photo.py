@@ -566,7 +566,7 @@ def _without_markers(bgr, grey8, box_mm, size, frame, key, detection) -> Located
     flat = flatten(sheet_img)
     box = None
     if frame in ("auto", "box"):
-        box = find_box(_grey8(flat), darkness=_line_darkness(flat))
+        box = find_box(_grey8(flat), darkness=print_darkness(flat) * 255.0)
     if box is not None:
         import cv2
 
@@ -650,10 +650,9 @@ def flatten(bgr: np.ndarray, stroke_px: float | None = None) -> np.ndarray:
     return np.minimum(out, 1.0, out=out)
 
 
-def _line_darkness(flat: np.ndarray) -> np.ndarray:
-    """Darkness of the darkest channel (printed lines of any colour show), 0–255."""
-    lo = np.minimum(np.minimum(flat[..., 0], flat[..., 1]), flat[..., 2])
-    return (1.0 - lo) * 255.0
+def print_darkness(flat: np.ndarray) -> np.ndarray:
+    """Darkness of the darkest channel, 0–1: printed lines of any colour show."""
+    return 1.0 - np.minimum(np.minimum(flat[..., 0], flat[..., 1]), flat[..., 2])
 
 
 def ink_darkness(flat: np.ndarray) -> np.ndarray:
@@ -904,7 +903,7 @@ def remove_straight_lines(ink: np.ndarray, lines_bw: np.ndarray, min_len_px: flo
     on_lines = np.logical_or.reduce([c[0] for c in candidates])
     rest = ink & ~on_lines
     writing_width = 4.0 * float(ink_dist[rest].mean()) if rest.sum() >= 20 else np.inf
-    darkness = (1.0 - flat.max(axis=2)) if flat is not None else None
+    darkness = ink_darkness(flat) if flat is not None else None
     writing_dark = float(np.median(darkness[rest])) if darkness is not None and \
         rest.sum() >= 20 else np.inf
     for band, lw, ink_w, normal in candidates:
@@ -924,12 +923,10 @@ def remove_straight_lines(ink: np.ndarray, lines_bw: np.ndarray, min_len_px: flo
             # blurred line's pale edge as for its core), the print's is the line's pixels'
             line_px = band & lines_bw & ~runs
             dk = 1.0 - flat[line_px if line_px.sum() >= 20 else cut]
-            tone = dk / np.maximum(np.linalg.norm(dk, axis=1, keepdims=True), 1e-6)
-            print_tone = np.median(tone, axis=0)
+            print_tone = np.median(_tone(dk), axis=0)
             print_dark = float(np.percentile(dk.min(axis=1), 90))
             here = 1.0 - flat[cut]
-            here_tone = here / np.maximum(np.linalg.norm(here, axis=1, keepdims=True), 1e-6)
-            other = (np.abs(here_tone - print_tone).max(axis=1) > PRINT_COLOUR_TOL) | \
+            other = (np.abs(_tone(here) - print_tone).max(axis=1) > PRINT_COLOUR_TOL) | \
                 (here.min(axis=1) > print_dark + PRINT_DARKER_TOL)
             keep = np.zeros_like(cut)
             keep[cut] = other
@@ -946,6 +943,11 @@ def remove_straight_lines(ink: np.ndarray, lines_bw: np.ndarray, min_len_px: flo
         printed[0] = False
         out &= ~printed[labels]
     return out, removed
+
+
+def _tone(dark: np.ndarray) -> np.ndarray:
+    """Per row of channel darknesses (n, 3), its direction: the colour, whatever its depth."""
+    return dark / np.maximum(np.linalg.norm(dark, axis=1, keepdims=True), 1e-6)
 
 
 def _line_params(p0, p1, w: int, h: int) -> tuple[float, float]:
@@ -972,8 +974,7 @@ def line_shade(flat: np.ndarray | None, lines_bw: np.ndarray) -> np.ndarray:
     flattened picture (a line of any colour shows), or the line map itself without it."""
     if flat is None:
         return lines_bw.astype(np.float32)
-    return (1.0 - np.minimum(np.minimum(flat[..., 0], flat[..., 1]), flat[..., 2])
-            ).astype(np.float32)
+    return print_darkness(flat).astype(np.float32)
 
 
 def line_widths(shade: np.ndarray, ink: np.ndarray, p0, p1, reach: float,
