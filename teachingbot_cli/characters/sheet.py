@@ -460,16 +460,11 @@ def detect_markers(grey: np.ndarray, box_mm: float | None = None) -> list[Marker
         small = cv2.pyrDown(small)
     scale = small.shape[1] / w
     detector = _detector()
-    corners, ids, rejected = detector.detectMarkers(small)
-    if box_mm is not None:
-        corners, ids = _refine_by_layout(detector, small, corners, ids, rejected, box_mm)
+    corners, ids = _detect(detector, small, box_mm)
     seen = [] if ids is None else list(zip(corners, ids.ravel(), strict=True))
     if len(seen) % MARKERS_PER_BOX and scale < 1:
         # some of a box's markers are missing: small or blurred ones show at full size
-        more, more_ids, more_rejected = detector.detectMarkers(grey)
-        if box_mm is not None:
-            more, more_ids = _refine_by_layout(detector, grey, more, more_ids, more_rejected,
-                                               box_mm)
+        more, more_ids = _detect(detector, grey, box_mm)
         if more_ids is not None and len(more_ids) > len(seen):
             seen = list(zip(more, more_ids.ravel(), strict=True))
             scale = 1.0
@@ -491,6 +486,14 @@ def detect_markers(grey: np.ndarray, box_mm: float | None = None) -> list[Marker
                 cv2.contourArea(old.corners.astype(np.float32)):
             found[m.id] = m
     return sorted(found.values(), key=lambda m: m.id)
+
+
+def _detect(detector, image: np.ndarray, box_mm: float | None):
+    """``detectMarkers`` on ``image`` (corners, ids), refined by the layout with ``box_mm``."""
+    corners, ids, rejected = detector.detectMarkers(image)
+    if box_mm is None:
+        return corners, ids
+    return _refine_by_layout(detector, image, corners, ids, rejected, box_mm)
 
 
 def _refine_by_layout(detector, image: np.ndarray, corners, ids, rejected, box_mm: float):
