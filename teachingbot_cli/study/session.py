@@ -46,6 +46,9 @@ from teachingbot_cli.study.participants import Participant
 from teachingbot_cli.study.protocol import Protocol
 from teachingbot_cli.study.writings import Measured, measure
 
+if typing.TYPE_CHECKING:
+    from teachingbot_cli.record.writer import WritingRecorder
+
 SIM_EPOCH_NS = 946_684_800 * 10**9
 """Simulated sessions time their files from 2000-01-01 UTC, one 100 s slot per writing, so that
 the files do not depend on when the simulation ran (resumed runs are byte-identical)."""
@@ -519,13 +522,13 @@ class Session:
         return WritingOutcome(key, "skipped")
 
     def _commit(self, key: str, path: Path, status: str, summary: dict[str, Any],
-                rec=None) -> None:
+                rec: WritingRecorder) -> None:
         """List the closed recording ``rec`` (its hash taken as it was written) in the
         manifest."""
         from teachingbot_cli.record.manifest import commit_writing
 
         commit_writing(self.folder, self.manifest, key, path.name, status, summary,
-                       self.source.snapshot(), rec.sha256 if rec is not None else None)
+                       self.source.snapshot(), rec.sha256)
         self.progress({"kind": "writing", "participant": self.participant.id, "key": key,
                        "status": status, "done": len(self.manifest.writings)})
 
