@@ -449,12 +449,10 @@ def _entry_costs(uv: np.ndarray, stroke: np.ndarray, reach: float
     begun too late, or far from where the registration puts it); the judging then sees the
     shorter coverage.
     """
-    from scipy.spatial.distance import cdist
-
     dense = skeleton.resample(stroke, max(int(skeleton.polyline_length(stroke) * 2), 2))
     s = skeleton.arc_length(dense)
     half = s <= s[-1] / 2 + 1e-9
-    d = cdist(uv, dense[half])
+    d = skeleton.pairwise_distances(uv, dense[half])
     near = np.flatnonzero(d.min(axis=1) <= reach)
     d = d[near]
     cost = np.where(d <= reach, ENDPOINT_WEIGHT * d + ALONG_WEIGHT * s[half][None, :], np.inf)

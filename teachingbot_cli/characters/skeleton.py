@@ -257,14 +257,46 @@ def polyline_length(points: np.ndarray) -> float:
     return float(arc_length(points)[-1]) if len(points) > 1 else 0.0
 
 
-def nearest_distances(points: np.ndarray, targets: np.ndarray) -> np.ndarray:
-    """Distance from each point to the nearest of ``targets`` (KD-tree)."""
-    from scipy.spatial import cKDTree
+def pairwise_distances(points: np.ndarray, targets: np.ndarray) -> np.ndarray:
+    """Euclidean distances, ``(len(points), len(targets))``, of 2-D points.
 
-    if len(targets) == 0:
-        return np.full(len(points), np.inf)
-    d, _ = cKDTree(np.asarray(targets, float)).query(np.asarray(points, float))
-    return np.asarray(d, float)
+    ``√(Δx² + Δy²)`` in that order, bit for bit what ``scipy.spatial.distance.cdist`` and
+    ``cKDTree.query`` return (a test compares them); numpy alone, so that reading a photo does
+    not import ``scipy.spatial`` (a tenth of a second of the command's start-up).
+    """
+    p = np.asarray(points, float).reshape(-1, 2)
+    t = np.asarray(targets, float).reshape(-1, 2)
+    return np.sqrt(_squared_distances(p, t))
+
+
+def _squared_distances(p: np.ndarray, t: np.ndarray) -> np.ndarray:
+    dx = p[:, 0, None] - t[None, :, 0]
+    dy = p[:, 1, None] - t[None, :, 1]
+    dx *= dx
+    dy *= dy
+    dx += dy
+    return dx
+
+
+_NEAREST_BLOCK = 1 << 18  # point-target pairs per block: bounded memory, cache-sized work
+
+
+def nearest_distances(points: np.ndarray, targets: np.ndarray) -> np.ndarray:
+    """Distance from each point to the nearest of ``targets`` (2-D; exhaustive, in blocks).
+
+    The skeletons and strokes compared here have hundreds of points, so the exhaustive search
+    costs what a KD-tree's construction and query do; the result is bit for bit
+    ``cKDTree(targets).query(points)[0]``.
+    """
+    p = np.asarray(points, float).reshape(-1, 2)
+    t = np.asarray(targets, float).reshape(-1, 2)
+    if len(t) == 0:
+        return np.full(len(p), np.inf)
+    out = np.empty(len(p))
+    step = max(1, _NEAREST_BLOCK // len(t))
+    for i in range(0, len(p), step):
+        out[i:i + step] = _squared_distances(p[i:i + step], t).min(axis=1)
+    return np.sqrt(out, out=out)
 
 
 def concat(strokes: Sequence[np.ndarray]) -> np.ndarray:

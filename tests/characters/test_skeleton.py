@@ -97,3 +97,26 @@ def test_gaussian_1d_is_scipys_nearest_mode_filter_bit_for_bit():
         x = rng.normal(size=(n, 2)) * 50.0
         want = gaussian_filter1d(x, sigma, axis=0, mode="nearest")
         assert np.array_equal(skeleton.gaussian_1d(x, sigma), want), (n, sigma)
+
+
+def test_distances_are_scipys_bit_for_bit():
+    """Point-to-point and nearest distances replaced ``cdist`` and ``cKDTree`` (for their
+    import time): the very same numbers, on pixel centres and on arbitrary points, with
+    blocks split (more pairs than one block), one target, and no target at all."""
+    from scipy.spatial import cKDTree
+    from scipy.spatial.distance import cdist
+
+    rng = np.random.default_rng(11)
+    cases = [(1, 1), (7, 1), (1, 9), (300, 500), (2000, 400)]
+    for n, m in cases:
+        for lattice in (False, True):
+            p = rng.random((n, 2)) * 128.0
+            t = rng.normal(size=(m, 2)) * 40.0 + 64.0
+            if lattice:
+                p = np.floor(p) + 0.5
+            assert np.array_equal(skeleton.pairwise_distances(p, t), cdist(p, t)), (n, m)
+            want = cKDTree(t).query(p)[0]
+            assert np.array_equal(skeleton.nearest_distances(p, t), want), (n, m)
+    assert 2000 * 400 > skeleton._NEAREST_BLOCK
+    assert np.all(np.isinf(skeleton.nearest_distances(np.zeros((3, 2)), np.zeros((0, 2)))))
+    assert skeleton.nearest_distances(np.zeros((0, 2)), np.ones((4, 2))).shape == (0,)
