@@ -49,25 +49,13 @@ from collections.abc import Sequence
 from typing import Literal
 
 import numpy as np
-from pydantic import Field
 
 from teachingbot_cli import dtw
+from teachingbot_cli.analysis.config import Centre, MetricsConfig, StrokeWeight
 from teachingbot_cli.characters.types import Waypoints
-from teachingbot_cli.config import Section
 from teachingbot_cli.errors import DataError
 
-Centre = Literal["mean", "bbox"]
-StrokeWeight = Literal["length", "points", "equal"]
 Metric = Literal["m1", "m2"]
-
-
-class MetricsConfig(Section):
-    """How M1 and M2 are computed (protocol table ``[metrics]``; the paper leaves both open)."""
-
-    centre: Centre = Field(description="M1: centre of a character — mean of its waypoints "
-                                       "or centre of its bounding box")
-    stroke_weight: StrokeWeight = Field(description="M2: weight of each stroke — reference arc "
-                                                    "length, waypoint count, or equal")
 
 
 # ---------------------------------------------------------------------------------------------

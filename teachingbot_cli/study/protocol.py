@@ -17,7 +17,7 @@ from pathlib import Path
 from pydantic import Field
 
 from teachingbot_cli import config
-from teachingbot_cli.analysis.metrics import MetricsConfig
+from teachingbot_cli.analysis.config import MetricsConfig
 from teachingbot_cli.characters.config import CharactersConfig, PageConfig
 from teachingbot_cli.config import Section
 from teachingbot_cli.control.config import (
