@@ -41,17 +41,12 @@ COMMAND_MODULES = (
 def _usage_error_types() -> tuple[type[BaseException], ...]:
     """The exceptions click (typer's own copy, or the click package under older typer) raises
     for usage mistakes: its main loop prints them with the usage line and exits 2."""
-    found: list[type[BaseException]] = []
     base = getattr(typer, "TyperException", None)  # typer ≥ 0.26 vendors click under it
     if isinstance(base, type):
-        found.append(base)
-    try:
-        from click.exceptions import ClickException
-    except ImportError:
-        pass
-    else:
-        found.append(ClickException)
-    return tuple(found)
+        return (base,)
+    from click.exceptions import ClickException  # older typer: click's own
+
+    return (ClickException,)
 
 
 _USAGE_ERRORS = _usage_error_types()

@@ -6,7 +6,6 @@ from __future__ import annotations
 from pathlib import Path
 from typing import Annotated
 
-import numpy as np
 import typer
 
 from teachingbot_cli.cli.console import console, err_console, print_json
@@ -199,6 +198,8 @@ def register(root: typer.Typer) -> None:
         if as_json:
             print_json(doc)
             return
+        import numpy as np
+
         console.print(f"sheet at {np.round(fit.origin, 4).tolist()} m, x axis "
                       f"{np.round(fit.rot[:, 0], 4).tolist()}, residual "
                       f"{1000 * fit.residual_m:.2f} mm, tilt {fit.tilt_deg:.2f}°; written to {out}",
