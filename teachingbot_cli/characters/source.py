@@ -19,6 +19,7 @@ import shutil
 import subprocess
 import tarfile
 import tempfile
+import time
 from dataclasses import dataclass
 from functools import cached_property
 from pathlib import Path
@@ -102,6 +103,7 @@ class TarballSource:
         if not self.path.is_file():
             raise DataError(f"character data {self.path} not found: {HOW_TO_GET}")
         self._digest: str | None = None
+        self._index_dir = Path(index_dir) if index_dir is not None else None
         if verify:
             digest = self.digest
             if digest != TARBALL_SHA1:
@@ -109,13 +111,12 @@ class TarballSource:
                     f"{self.path} has SHA-1 {digest}, expected {TARBALL_SHA1} for "
                     f"{PACKAGE} {VERSION}: delete it and run `tb data fetch` again"
                 )
-        self._index_dir = Path(index_dir) if index_dir is not None else None
         self.description = f"{PACKAGE} {VERSION} ({self.path.name})"
 
     @property
     def digest(self) -> str:
         if self._digest is None:
-            self._digest = sha1_of(self.path)
+            self._digest = remembered_sha1(self.path, self._index_dir)
         return self._digest
 
     def _scan(self) -> dict[str, bytes]:
@@ -341,6 +342,51 @@ def sha1_of(path: Path) -> str:
         for block in iter(lambda: f.read(1 << 20), b""):
             h.update(block)
     return h.hexdigest()
+
+
+def _file_identity(st: os.stat_result) -> list[int]:
+    return [st.st_size, st.st_mtime_ns, st.st_ctime_ns, st.st_ino, st.st_dev]
+
+
+# A file changed less than this long ago is hashed but not remembered: file times are coarse
+# (a clock tick), so a change right after the stamp could leave every identity field as it was.
+_RACY_NS = 2_000_000_000
+
+
+def remembered_sha1(path: Path, folder: Path | None = None) -> str:
+    """:func:`sha1_of` ``path``, remembered in the index folder next to the file's size, times,
+    inode and device: while none of them changed the file is not read again (hashing the
+    13 MB archive was a fortieth of a second of every command that reads a character). Any
+    change to the file — rewritten, replaced, touched — changes its ctime, so it is hashed
+    anew; a file changed in the last ``_RACY_NS`` is not remembered yet. An unwritable cache
+    only costs the speed-up."""
+    folder = folder if folder is not None else cache_dir() / "index"
+    stamp = folder / f"{path.name}.sha1.json"
+    st = path.stat()
+    identity = _file_identity(st)
+    try:
+        doc = json.loads(stamp.read_text())
+        if isinstance(doc, dict) and doc.get("identity") == identity and \
+                isinstance(doc.get("sha1"), str):
+            return doc["sha1"]
+    except (OSError, ValueError):
+        pass
+    digest = sha1_of(path)
+    if time.time_ns() - max(st.st_mtime_ns, st.st_ctime_ns) < _RACY_NS:
+        return digest
+    tmp = None
+    try:
+        folder.mkdir(parents=True, exist_ok=True)
+        fd, tmp = tempfile.mkstemp(dir=folder, prefix=stamp.name, suffix=".tmp")
+        with os.fdopen(fd, "w") as f:
+            json.dump({"file": str(path.resolve()), "identity": identity, "sha1": digest}, f)
+        os.chmod(tmp, 0o644)
+        os.replace(tmp, stamp)
+        tmp = None
+    except OSError:
+        if tmp is not None:
+            Path(tmp).unlink(missing_ok=True)
+    return digest
 
 
 def fetch(dest_dir: Path | None = None, force: bool = False, npm: str = "npm") -> Path:

@@ -5,6 +5,7 @@ from __future__ import annotations
 import io
 import json
 import tarfile
+import time
 
 import pytest
 
@@ -98,3 +99,55 @@ def test_a_damaged_or_unwritable_index_falls_back_to_the_archive(tmp_path):
     blocked = tmp_path / "file-not-folder"
     blocked.write_text("x", encoding="utf-8")
     assert source.TarballSource(tgz, verify=False, index_dir=blocked / "sub").get("口").n_strokes == 3
+
+
+def test_the_archives_digest_is_remembered_until_the_file_changes(tmp_path, monkeypatch):
+    """The archive is hashed once (its check is not paid on every command), and again as soon
+    as it is rewritten or damaged in place — also at the same size; a file changed moments ago
+    is not remembered (file times are coarse); a damaged stamp or an unwritable cache only
+    costs the hashing."""
+    monkeypatch.setattr(source, "_RACY_NS", 20_000_000)  # 20 ms instead of 2 s
+    tgz = _tarball(tmp_path / "hanzi-writer-data-2.0.1.tgz", ["木", "口"])
+    index = tmp_path / "index"
+    hashed = []
+    real = source.sha1_of
+    monkeypatch.setattr(source, "sha1_of", lambda p: hashed.append(p) or real(p))
+
+    def damage():
+        data = bytearray(tgz.read_bytes())
+        data[-1] ^= 0xFF  # in place, same size, same inode
+        tgz.write_bytes(bytes(data))
+
+    assert source.remembered_sha1(tgz, index) == real(tgz)  # just written: not remembered
+    assert len(hashed) == 1
+    time.sleep(0.05)
+    want = real(tgz)
+    assert source.remembered_sha1(tgz, index) == want
+    assert source.remembered_sha1(tgz, index) == want
+    assert len(hashed) == 2
+    damage()
+    assert source.remembered_sha1(tgz, index) == real(tgz) != want
+    assert len(hashed) == 3
+    time.sleep(0.05)
+    (index / f"{tgz.name}.sha1.json").write_text("{not json", encoding="utf-8")
+    assert source.remembered_sha1(tgz, index) == real(tgz)
+    assert source.remembered_sha1(tgz, index) == real(tgz)
+    assert len(hashed) == 4
+    blocked = tmp_path / "file-not-folder"
+    blocked.write_text("x", encoding="utf-8")
+    assert source.remembered_sha1(tgz, blocked / "sub") == real(tgz)  # unwritable: still right
+
+
+def test_a_tampered_archive_is_refused_after_a_verified_open(tmp_path, monkeypatch):
+    monkeypatch.setattr(source, "_RACY_NS", 20_000_000)
+    tgz = _tarball(tmp_path / "hanzi-writer-data-2.0.1.tgz", ["木", "口"])
+    index = tmp_path / "index"
+    time.sleep(0.05)
+    monkeypatch.setattr(source, "TARBALL_SHA1", source.sha1_of(tgz))
+    assert source.TarballSource(tgz, index_dir=index).get("木").n_strokes == 4
+    assert (index / f"{tgz.name}.sha1.json").is_file()
+    data = bytearray(tgz.read_bytes())
+    data[-1] ^= 0xFF
+    tgz.write_bytes(bytes(data))
+    with pytest.raises(DataError, match="SHA-1"):
+        source.TarballSource(tgz, index_dir=index)
