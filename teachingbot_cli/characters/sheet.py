@@ -462,8 +462,15 @@ def detect_markers(grey: np.ndarray, box_mm: float | None = None) -> list[Marker
     detector = _detector()
     corners, ids = _detect(detector, small, box_mm)
     seen = [] if ids is None else list(zip(corners, ids.ravel(), strict=True))
-    if len(seen) % MARKERS_PER_BOX and scale < 1:
-        # some of a box's markers are missing: small or blurred ones show at full size
+    retry = len(seen) % MARKERS_PER_BOX > 0  # some of a box's markers are missing
+    if not seen and scale < 1:
+        # none at all: in a dark, blurred photo the search can miss every marker at one scale
+        # and see some at another; a look at half that size tells whether the sheet has any
+        # (all an unmarked photo pays) before the full-size search
+        _, coarse = _detect(detector, cv2.pyrDown(small), None)
+        retry = coarse is not None and len(coarse) > 0
+    if retry and scale < 1:
+        # small or blurred markers show at full size
         more, more_ids = _detect(detector, grey, box_mm)
         if more_ids is not None and len(more_ids) > len(seen):
             seen = list(zip(more, more_ids.ravel(), strict=True))

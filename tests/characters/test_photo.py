@@ -164,3 +164,26 @@ def test_a_small_sample_of_the_generated_set(char_source, refs):
     passed = [s["passed"] for sc in scores for s in sc["strokes"]]
     assert len(passed) == 36
     assert sum(passed) / len(passed) >= 0.9
+
+
+def test_markers_missed_at_the_working_scale_are_looked_for_at_full_size(char_source, refs):
+    """A dark, blurred photo (generated, development seed 3) in which the marker search at the
+    working scale sees none of the four markers, and at full size three: read in the markers
+    frame with both strokes passed, not in the ink frame with both missing. An unmarked photo
+    finds none at any scale."""
+    from teachingbot_cli.characters import sheet
+
+    case = make_case(CaseSpec("hard", True, "十", "normal", 3), char_source.get("十"))
+    grey = cv2.cvtColor(case.image, cv2.COLOR_BGR2GRAY)
+    small = grey
+    while max(small.shape) * sheet.DETECT_AS_IS > sheet.DETECT_SIDE:
+        small = cv2.pyrDown(small)
+    assert small.shape != grey.shape
+    ids = sheet._detect(sheet._detector(), small, BOX_MM)[1]
+    assert ids is None or len(ids) == 0  # none at that scale
+    assert len(sheet.detect_markers(grey, BOX_MM)) >= 3
+    w = _extract(refs, case)
+    assert w.frame == "markers"
+    assert _passed(case, w) == [True, True]
+    plain = make_case(CaseSpec("hard", False, "十", "normal", 3), char_source.get("十"))
+    assert sheet.detect_markers(cv2.cvtColor(plain.image, cv2.COLOR_BGR2GRAY), BOX_MM) == []
