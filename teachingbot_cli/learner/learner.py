@@ -82,6 +82,7 @@ class SimulatedLearner:
         self.level = level
         self.seed = int(seed)
         self.params = params
+        self._params_digest: tuple[Any, str] | None = None
         self.page = page
         self._source = source
         self._hand_style = Hand.draw(self.seed, params.style)
@@ -176,8 +177,12 @@ class SimulatedLearner:
 
     # -- resume -----------------------------------------------------------------------------------
     def params_digest(self) -> str:
-        blob = json.dumps(self.params.model_dump(mode="json"), sort_keys=True)
-        return hashlib.sha256(blob.encode()).hexdigest()[:12]
+        """A digest of the parameters, in every snapshot: made once per parameters object
+        (frozen models; a session snapshots after every writing)."""
+        if self._params_digest is None or self._params_digest[0] is not self.params:
+            blob = json.dumps(self.params.model_dump(mode="json"), sort_keys=True)
+            self._params_digest = (self.params, hashlib.sha256(blob.encode()).hexdigest()[:12])
+        return self._params_digest[1]
 
     def snapshot(self) -> dict[str, Any]:
         """JSON-able state; ``restore`` of it continues bit for bit. Take it between writings."""

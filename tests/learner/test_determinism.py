@@ -124,3 +124,12 @@ def test_restore_refuses_a_snapshot_of_someone_else_or_other_parameters(make_lea
         make_learner("P0-2", {"motor": {"speed_m_s": 0.5}}).restore(snap)
     with pytest.raises(DataError, match="format"):
         make_learner("P0-2").restore({**snap, "format": "something else"})
+
+
+def test_the_parameters_digest_is_made_again_for_other_parameters(make_learner):
+    """The digest is kept between snapshots; a learner given other parameters digests them."""
+    lr, other = make_learner("P0-2"), make_learner("P0-2", {"motor": {"speed_m_s": 0.5}})
+    before = lr.params_digest()
+    assert lr.params_digest() == before == lr.snapshot()["params"]
+    lr.params = other.params
+    assert lr.params_digest() == other.params_digest() != before
