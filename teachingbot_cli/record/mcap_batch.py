@@ -30,7 +30,9 @@ from mcap.records import MessageIndex, Opcode
 CHUNK_ZSTD_LEVEL = 1
 
 MESSAGE_OPCODE = 0x05
-_HEADER = 1 + 8 + 2 + 4 + 8 + 8  # opcode, record length, channel, sequence, log, publish
+MESSAGE_HEADER = 1 + 8 + 2 + 4 + 8 + 8  # opcode, record length, channel, sequence, log, publish
+_HEADER_DTYPE = np.dtype([("op", "u1"), ("len", "<u8"), ("ch", "<u2"), ("seq", "<u4"),
+                          ("log", "<u8"), ("pub", "<u8")])  # packed: MESSAGE_HEADER bytes
 
 
 class BlockMessageIndex(MessageIndex):
@@ -87,32 +89,42 @@ def add_fixed_messages(writer, channel_id: int, log_times: np.ndarray, payloads:
                        first_sequence: int) -> None:
     """Add ``len(log_times)`` messages whose payloads are the rows of ``payloads`` (uint8,
     ``(n, size)``); publish time = log time; sequence numbers count up from ``first_sequence``."""
+    payloads = np.asarray(payloads, dtype=np.uint8)
+    framed = np.empty((len(payloads), MESSAGE_HEADER + payloads.shape[1]), dtype=np.uint8)
+    framed[:, MESSAGE_HEADER:] = payloads
+    add_framed_messages(writer, channel_id, log_times, framed, first_sequence)
+
+
+def add_framed_messages(writer, channel_id: int, log_times: np.ndarray, framed: np.ndarray,
+                        first_sequence: int) -> None:
+    """:func:`add_fixed_messages` of payloads that already sit in the last bytes of the rows of
+    ``framed`` (uint8, ``(n, MESSAGE_HEADER + size)``, C-contiguous); each row's first
+    ``MESSAGE_HEADER`` bytes are overwritten with its Message record header, and the rows are
+    written as they are."""
     log_times = np.ascontiguousarray(log_times, dtype=np.uint64)
     n = len(log_times)
     if n == 0:
         return
-    size = payloads.shape[1]
+    if framed.dtype != np.uint8 or framed.ndim != 2 or len(framed) != n \
+            or framed.shape[1] < MESSAGE_HEADER or not framed.flags.c_contiguous:
+        raise ValueError("framed messages: need C-contiguous uint8 rows of header + payload")
+    size_rec = framed.shape[1]
     parts = _internals(writer)
     if parts is None or parts[0] is None:
-        data = payloads.tobytes()
+        data = framed.tobytes()
         for i in range(n):
             t = int(log_times[i])
-            writer.add_message(channel_id, t, data[i * size:(i + 1) * size], t,
-                               (first_sequence + i) & 0xFFFFFFFF)
+            writer.add_message(channel_id, t, data[i * size_rec + MESSAGE_HEADER:(i + 1) * size_rec],
+                               t, (first_sequence + i) & 0xFFFFFFFF)
         return
     builder, stats, chunk_size, maybe_finalize = parts
-    dtype = np.dtype([("op", "u1"), ("len", "<u8"), ("ch", "<u2"), ("seq", "<u4"),
-                      ("log", "<u8"), ("pub", "<u8"), ("data", f"V{size}")])
-    assert dtype.itemsize == _HEADER + size
-    rec = np.empty(n, dtype=dtype)
+    rec = framed[:, :MESSAGE_HEADER].view(_HEADER_DTYPE)[:, 0]
     rec["op"] = MESSAGE_OPCODE
-    rec["len"] = dtype.itemsize - 9
+    rec["len"] = size_rec - 9
     rec["ch"] = channel_id
     rec["seq"] = (first_sequence + np.arange(n, dtype=np.uint64)) & 0xFFFFFFFF
     rec["log"] = log_times
     rec["pub"] = log_times
-    rec["data"] = np.ascontiguousarray(payloads, dtype=np.uint8).view(f"V{size}").ravel()
-    size_rec = dtype.itemsize
 
     if stats.message_count == 0:
         stats.message_start_time = int(log_times.min())
@@ -122,6 +134,7 @@ def add_fixed_messages(writer, channel_id: int, log_times: np.ndarray, payloads:
     stats.channel_message_counts[channel_id] += n
     stats.message_count += n
 
+    flat = framed.reshape(-1)
     i = 0
     while i < n:
         start = builder.count
@@ -129,7 +142,7 @@ def add_fixed_messages(writer, channel_id: int, log_times: np.ndarray, payloads:
         room = (chunk_size - start) // size_rec + 1 if start <= chunk_size else 1
         j = min(n, i + room)
         offsets = start + size_rec * np.arange(j - i, dtype=np.int64)
-        builder.record_writer.write(rec[i:j].tobytes())
+        builder.record_writer.write(flat[i * size_rec:j * size_rec].data)
         _block_index(builder, channel_id).extend(log_times[i:j], offsets)
         lo, hi = int(log_times[i:j].min()), int(log_times[i:j].max())
         if builder.num_messages == 0:

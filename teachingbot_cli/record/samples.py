@@ -168,16 +168,22 @@ def check_arrays(arrays: Mapping[str, Any]) -> tuple[int, dict[str, np.ndarray]]
     return n, out
 
 
-def encode_rows(arrays: Mapping[str, Any]) -> np.ndarray:
+def encode_rows(arrays: Mapping[str, Any], head: int = 0) -> np.ndarray:
     """The protobuf ``ControlSample`` messages of whole per-tick arrays as the rows of one
-    ``(n, size)`` uint8 array (every tick has the same layout, hence the same size)."""
+    ``(n, size)`` uint8 array (every tick has the same layout, hence the same size).
+
+    ``head`` > 0 makes the rows ``head + size`` bytes long, each message in the last ``size``
+    bytes and the first ``head`` left for the caller to fill (``record.mcap_batch`` frames
+    the messages there as MCAP records, so that they are not copied once more)."""
     n, checked = check_arrays(arrays)
     layout = layout_for(list(checked))
-    rec = np.empty(n, dtype=layout.dtype)
+    size = layout.dtype.itemsize
+    rows = np.empty((n, head + size), dtype=np.uint8)
+    rec = rows[:, head:].view(layout.dtype)[:, 0]
     for f in layout.fields:
         rec[f"_p{f.number}"] = np.frombuffer(_prefix(f), dtype=np.uint8)
         rec[f.name] = checked[f.name]
-    return rec.view(np.uint8).reshape(n, layout.dtype.itemsize)
+    return rows
 
 
 def encode(arrays: Mapping[str, Any]) -> list[bytes]:

@@ -41,7 +41,11 @@ from teachingbot_cli.characters.types import Waypoints
 from teachingbot_cli.errors import naming_path
 from teachingbot_cli.record import samples as sample_codec
 from teachingbot_cli.record import schemas, topics
-from teachingbot_cli.record.mcap_batch import add_fixed_messages, use_chunk_zstd_level
+from teachingbot_cli.record.mcap_batch import (
+    MESSAGE_HEADER,
+    add_framed_messages,
+    use_chunk_zstd_level,
+)
 
 PARTIAL_SUFFIX = ".partial"
 
@@ -391,7 +395,7 @@ class WritingRecorder:
         """
         self._ensure_open()
         all_fields = {"t": t, **(arrays or {}), **fields}
-        rows = sample_codec.encode_rows(all_fields)
+        rows = sample_codec.encode_rows(all_fields, head=MESSAGE_HEADER)  # framed in place
         if len(rows) == 0:
             return 0
         tt = np.asarray(t, dtype=float)
@@ -401,7 +405,7 @@ class WritingRecorder:
         cid = self._channel(topics.CONTROL, schemas.CONTROL_SAMPLE)
         self._check_order(topics.CONTROL, int(ns[0]), int(ns[-1]))
         seq0 = self._sequence.get(topics.CONTROL, 0)
-        add_fixed_messages(self._writer, cid, ns, rows, seq0)
+        add_framed_messages(self._writer, cid, ns, rows, seq0)
         self._sequence[topics.CONTROL] = seq0 + len(rows)
         self._n_samples += len(rows)
         self._latest_t = max(self._latest_t, float(tt[-1]))

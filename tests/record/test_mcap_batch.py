@@ -121,3 +121,40 @@ def test_chunk_level_is_set_once_and_can_be_changed(monkeypatch):
     assert mcap_writer.zstandard.module is zstandard
     assert mcap_writer.zstandard.compress(payload) == zstandard.compress(payload, 5)
     assert mcap_writer.zstandard.ZstdDecompressor is zstandard.ZstdDecompressor
+
+
+def test_samples_framed_in_place_are_the_fixed_messages():
+    """The recorder encodes the samples straight into rows with room for the record header
+    (``encode_rows(head=...)``) and frames them there: the same file as framing a copy."""
+    from teachingbot_cli.record import samples as sample_codec
+    from teachingbot_cli.record.mcap_batch import MESSAGE_HEADER, add_framed_messages
+    from tests.record.conftest import make_samples
+
+    s = make_samples(2500, np.random.default_rng(5))
+    times = 10**18 + np.arange(2500, dtype=np.int64) * 1_000_000
+    plain = sample_codec.encode_rows(s)
+    for head in (1, MESSAGE_HEADER, 40):
+        assert np.array_equal(sample_codec.encode_rows(s, head=head)[:, head:], plain)
+
+    def written(framed_in_place: bool) -> bytes:
+        buf = io.BytesIO()
+        w = Writer(buf, chunk_size=100_000, compression=CompressionType.ZSTD)
+        w.start(profile="", library="test")
+        cid = w.register_channel("/control/state", "protobuf", w.register_schema("s", "x", b""))
+        if framed_in_place:
+            rows = sample_codec.encode_rows(s, head=MESSAGE_HEADER)
+            add_framed_messages(w, cid, times[:1000], rows[:1000], 0)
+            add_framed_messages(w, cid, times[1000:], rows[1000:], 1000)
+        else:
+            add_fixed_messages(w, cid, times, plain, 0)
+        w.finish()
+        return buf.getvalue()
+
+    assert written(True) == written(False)
+    rows = sample_codec.encode_rows(s, head=MESSAGE_HEADER)
+    w = Writer(io.BytesIO())
+    w.start()
+    with pytest.raises(ValueError, match="C-contiguous uint8 rows"):
+        add_framed_messages(w, 1, times[:10], rows[:20:2], 0)
+    with pytest.raises(ValueError, match="C-contiguous uint8 rows"):
+        add_framed_messages(w, 1, times[:10], rows[:10, :MESSAGE_HEADER - 1].copy(), 0)
