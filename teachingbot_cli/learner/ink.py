@@ -37,8 +37,11 @@ def render(path: PenPath, page: Page, p: RenderParams,
         cv2.polylines(line, [pts.reshape(-1, 1, 2)], False, 0, 1, lineType=cv2.LINE_8,
                       shift=_SHIFT)
     dist = cv2.distanceTransform(line, cv2.DIST_L2, cv2.DIST_MASK_PRECISE)
-    radius = 0.5 * p.pen_width_m / page.metres_per_pixel * ss
-    cover = np.clip(radius - dist + 0.5, 0.0, 1.0).astype(np.float32)
+    radius = float(0.5 * p.pen_width_m / page.metres_per_pixel * ss)
+    # clip(radius − d + ½, 0, 1) in float32, in place on the canvas-sized distances
+    cover = np.subtract(radius, dist, out=dist)
+    cover += 0.5
+    np.clip(cover, 0.0, 1.0, out=cover)
     cover = cv2.resize(cover, (size, size), interpolation=cv2.INTER_AREA).astype(float)
     img = 255.0 - p.ink_darkness * cover
     if rng is not None and p.paper_noise_sd > 0:
