@@ -263,7 +263,8 @@ def binarise_ink(grey: np.ndarray, config: SegmentationConfig) -> Binarised:
     if contrast < config.min_contrast:
         raise NoInk(f"the image holds no ink (contrast {contrast:.2f} < "
                     f"{config.min_contrast:g})")
-    spread = float(np.percentile(paper, 99) - np.percentile(paper, 1)) / contrast
+    p99, p1 = np.percentile(paper, [99, 1])  # one partition for both (the same values)
+    spread = float(p99 - p1) / contrast
     if spread > config.uneven_lighting:
         ink = flat <= t_flat
         method: Literal["otsu", "adaptive"] = "adaptive"
