@@ -121,13 +121,6 @@ def prepare(image: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     return bgr, cv2.cvtColor(bgr, cv2.COLOR_BGR2GRAY)
 
 
-def _grey8(bgr: np.ndarray) -> np.ndarray:
-    """A float [0, 1] BGR picture as 8-bit grey."""
-    import cv2
-
-    return cv2.cvtColor(np.clip(bgr * 255 + 0.5, 0, 255).astype(np.uint8), cv2.COLOR_BGR2GRAY)
-
-
 def _apply(h: np.ndarray, pts: np.ndarray) -> np.ndarray:
     """Map (n, 2) points by a 3×3 homography."""
     p = np.asarray(pts, float).reshape(-1, 2)
@@ -491,16 +484,16 @@ def _corners(lines: list[tuple[np.ndarray, np.ndarray]]) -> np.ndarray | None:
     return np.array(out)
 
 
-def find_box(grey8: np.ndarray, darkness: np.ndarray | None = None) -> np.ndarray | None:
-    """The printed writing box in an (upright, roughly rectified) picture: the largest
-    roughly square four-sided outline of thin lines, its corners refined by line fits
-    (TL, TR, BR, BL; continuous px), or None."""
+def find_box(darkness: np.ndarray) -> np.ndarray | None:
+    """The printed writing box in an (upright, roughly rectified) picture given as its
+    darkness, 0–255 (for lines of any colour, the darkest channel's: ``print_darkness``):
+    the largest roughly square four-sided outline of thin lines, its corners refined by
+    line fits (TL, TR, BR, BL; continuous px), or None."""
     import cv2
 
-    h, w = grey8.shape
-    # lines of any colour: the darkest channel's darkness, locally thresholded
-    dark = darkness if darkness is not None else (255 - grey8)
-    dark8 = np.clip(dark, 0, 255).astype(np.uint8)
+    h, w = darkness.shape
+    # the darkness locally thresholded
+    dark8 = np.clip(darkness, 0, 255).astype(np.uint8)
     bw = cv2.adaptiveThreshold(dark8, 255, cv2.ADAPTIVE_THRESH_MEAN_C, cv2.THRESH_BINARY,
                                31, -12)
     bw = cv2.morphologyEx(bw, cv2.MORPH_CLOSE, np.ones((3, 3), np.uint8))
@@ -566,7 +559,7 @@ def _without_markers(bgr, grey8, box_mm, size, frame, key, detection) -> Located
     flat = flatten(sheet_img)
     box = None
     if frame in ("auto", "box"):
-        box = find_box(_grey8(flat), darkness=print_darkness(flat) * 255.0)
+        box = find_box(print_darkness(flat) * 255.0)
     if box is not None:
         import cv2
 
@@ -646,7 +639,8 @@ def flatten(bgr: np.ndarray, stroke_px: float | None = None) -> np.ndarray:
     paper = cv2.morphologyEx(small, cv2.MORPH_CLOSE, kernel, borderType=cv2.BORDER_REPLICATE)
     paper = cv2.GaussianBlur(paper, (0, 0), 1.5)  # smooth the plateaus, keep shadow edges
     paper = cv2.resize(paper, (w, h), interpolation=cv2.INTER_LINEAR)
-    out = bgr / np.maximum(paper, 0.03)  # ≥ 0: an image over a positive paper brightness
+    den = np.maximum(paper, 0.03, out=paper)  # ≥ 0: an image over a positive brightness
+    out = np.divide(bgr, den, out=den) if den.dtype == np.result_type(bgr, den) else bgr / den
     return np.minimum(out, 1.0, out=out)
 
 
@@ -818,8 +812,16 @@ def remove_straight_lines(ink: np.ndarray, lines_bw: np.ndarray, min_len_px: flo
     removed = 0
     candidates: list[tuple[np.ndarray, float, float, np.ndarray]] = []
     done: list[tuple[float, float]] = []
-    for rho, theta in lines[:400]:  # strongest first; a Hough line a little tilted off
-        c, sn = float(np.cos(theta)), float(np.sin(theta))  # a print is a rival of its own
+    lines = lines[:400]  # strongest first; a Hough line a little tilted off a print is a
+    cos = [float(np.cos(theta)) for theta in lines[:, 1]]  # rival of its own
+    sin = [float(np.sin(theta)) for theta in lines[:, 1]]
+    # most lines do not reach both edges in the printed map (the first checks below): those
+    # are known beforehand, all lines at once, and passed over
+    maybe = _may_reach_edges(lines[:, 0], np.array(cos), np.array(sin), grown, min_len_px)
+    for i, (rho, theta) in enumerate(lines):
+        if not maybe[i] and len(candidates) < 60:
+            continue  # (it would be passed over below, or come after the last candidate)
+        c, sn = cos[i], sin[i]
         mid = float(rho) - (c * w + sn * h) / 2  # the line's signed offset from the centre
         # a line near one already looked at (its ρ moves with θ) is the same print
         if any(_same_line((mid, float(theta)), seen) for seen in done):
@@ -943,6 +945,75 @@ def remove_straight_lines(ink: np.ndarray, lines_bw: np.ndarray, min_len_px: flo
         printed[0] = False
         out &= ~printed[labels]
     return out, removed
+
+
+def _may_reach_edges(rho: np.ndarray, cos: np.ndarray, sin: np.ndarray, grown: np.ndarray,
+                     min_len_px: float) -> np.ndarray:
+    """Per line ``x·cos θ + y·sin θ = ρ``, False when it certainly fails the first checks of
+    :func:`remove_straight_lines` — at least ``min_len_px`` of it inside the picture, sampled
+    at the same 1 px steps, with a pixel of ``grown`` within the first and the last 3 % of
+    it — else True (it may pass, or this could not tell: that function checks it as before).
+
+    The samples are the same numbers: the span inside the picture (an interval of steps, each
+    coordinate being monotonic in the step) is found from its closed form and then checked
+    step by step at both of its ends, and only the first and last 3 % of it are read.
+    """
+    h, w = grown.shape
+    n_lines = len(rho)
+    if n_lines == 0:
+        return np.zeros(0, bool)
+    t_min, t_max = -(h + w), h + w - 1  # the steps np.arange(-(h + w), h + w, 1.0) takes
+    a, b = cos * rho, sin * rho  # x = a − t·sin θ, y = b + t·cos θ (as there)
+
+    def inside(t: np.ndarray) -> np.ndarray:
+        xs, ys = a[:, None] - t * sin[:, None], b[:, None] + t * cos[:, None]
+        return (xs >= 0) & (xs < w) & (ys >= 0) & (ys < h)
+
+    # the span in closed form: t·sin θ ∈ (a − w, a] and t·cos θ ∈ [−b, h − b)
+    lo = np.full(n_lines, float(t_min))
+    hi = np.full(n_lines, float(t_max))
+    with np.errstate(divide="ignore", invalid="ignore"):
+        for k, lo_k, hi_k in ((sin, a - w, a), (cos, -b, h - b)):
+            pos, neg = k > 0, k < 0
+            lo = np.where(pos, np.maximum(lo, lo_k / k), np.where(neg, np.maximum(lo, hi_k / k), lo))
+            hi = np.where(pos, np.minimum(hi, hi_k / k), np.where(neg, np.minimum(hi, lo_k / k), hi))
+    off = np.arange(-2, 3, dtype=float)
+    start = np.clip(np.ceil(lo), t_min, t_max)
+    end = np.clip(np.floor(hi), t_min, t_max)
+    ts0, ts1 = start[:, None] + off, end[:, None] + off
+    in0, in1 = inside(ts0), inside(ts1)
+    in0[ts0 < t_min] = False  # steps before the first and after the last are not taken
+    in0[ts0 > t_max] = False
+    in1[ts1 < t_min] = False
+    in1[ts1 > t_max] = False
+    # exact when each window steps from outside to inside (or inside to outside) once
+    clear = ~in0[:, 0] & in0[:, -1] & in1[:, 0] & ~in1[:, -1] & \
+        (np.diff(in0.astype(np.int8), axis=1) >= 0).all(axis=1) & \
+        (np.diff(in1.astype(np.int8), axis=1) <= 0).all(axis=1)
+    first = start + off[np.argmax(in0, axis=1)]
+    last = end + off[in1.shape[1] - 1 - np.argmax(in1[:, ::-1], axis=1)]
+    n = (last - first + 1).astype(np.int64)
+    # short ones fail; the closed form is off by far less than a step (rounding), so a span
+    # it makes four steps shorter than the least length is short, exact or not
+    out = (~clear | (n >= min_len_px)) & (end - start + 5 >= min_len_px)
+    check = np.flatnonzero(out & clear)
+    if len(check) == 0:
+        return out
+    n_c, f_c = n[check], first[check]
+    ac, bc = a[check][:, None], b[check][:, None]
+    sc, cc = sin[check][:, None], cos[check][:, None]
+    # a grown pixel at some step j ≤ 0.03·n, and at some step j ≥ 0.97·n − 1 (and < n)
+    head_0 = np.zeros_like(n_c)
+    head_n = np.floor(0.03 * n_c).astype(np.int64) + 1
+    tail_0 = np.maximum(np.ceil(0.97 * n_c - 1).astype(np.int64), 0)
+    for j0, count in ((head_0, head_n), (tail_0, n_c - tail_0)):
+        j = j0[:, None] + np.arange(max(int(count.max()), 1))[None, :]
+        valid = j < (j0 + count)[:, None]
+        t = f_c[:, None] + np.where(valid, j, 0)
+        xs, ys = (ac - t * sc).astype(int), (bc + t * cc).astype(int)
+        hit = grown[np.clip(ys, 0, h - 1), np.clip(xs, 0, w - 1)] & valid
+        out[check[~hit.any(axis=1)]] = False
+    return out
 
 
 def _tone(dark: np.ndarray) -> np.ndarray:
@@ -1097,13 +1168,14 @@ def extract_photo(image: np.ndarray, reference: ReferenceCharacter, box_mm: floa
         return _no_ink(reference, loc, "only specks in the box, no writing")
     if loc.rotation_known:
         return _segment_turned(loc, ink, 0, reference, cfg)
-    choice, rival = _orientation(ink, reference, loc)
+    ink_frames: dict[int, tuple[np.ndarray, np.ndarray]] = {}  # each turn in the ink frame
+    choice, rival = _orientation(ink, reference, loc, ink_frames)
     if rival is None:
-        return _segment_turned(loc, ink, choice, reference, cfg)
+        return _segment_turned(loc, ink, choice, reference, cfg, ink_frames.get(choice))
     # the writing fits about as well turned: read it both ways; if the readings agree the
     # choice does not matter, else it is refused (sideways sheet) or doubtful (upright)
-    first = _segment_turned(_copy(loc), ink, choice, reference, cfg)
-    second = _segment_turned(_copy(loc), ink, rival, reference, cfg)
+    first = _segment_turned(_copy(loc), ink, choice, reference, cfg, ink_frames.get(choice))
+    second = _segment_turned(_copy(loc), ink, rival, reference, cfg, ink_frames.get(rival))
     differ = _waypoints_differ(first, second)
     det = first.detection
     det["orientation_readings_differ_px"] = round(differ, 2)
@@ -1145,9 +1217,12 @@ def _waypoints_differ(a: segment.ExtractedWriting, b: segment.ExtractedWriting) 
 
 
 def _segment_turned(loc: Located, ink: np.ndarray, k: int, reference: ReferenceCharacter,
-                    cfg: SegmentationConfig) -> segment.ExtractedWriting:
+                    cfg: SegmentationConfig,
+                    in_ink_frame: tuple[np.ndarray, np.ndarray] | None = None
+                    ) -> segment.ExtractedWriting:
     """Segment the cleaned ink of ``loc`` turned by ``k`` quarter turns; waypoints in the box
-    (or, in the ink frame, the ink-normalised) S×S frame."""
+    (or, in the ink frame, the ink-normalised) S×S frame. ``in_ink_frame``: what
+    ``segment.normalise`` gives for the turned ink in the ink frame, if made already."""
     size = reference.image_size
     det = loc.detection
     if k:
@@ -1157,7 +1232,7 @@ def _segment_turned(loc: Located, ink: np.ndarray, k: int, reference: ReferenceC
     to_work = loc.to_work
     ref_box = reference.ink_bbox()
     if loc.frame == "ink":
-        coverage, tr = segment.normalise(ink, size, "ink", ref_box)
+        coverage, tr = in_ink_frame or segment.normalise(ink, size, "ink", ref_box)
         coverage = _drop_dust(coverage, DUST_PX)
         h3 = np.vstack([tr, [0, 0, 1.0]]) @ to_work
         w = segment.segment_coverage(coverage, reference, cfg, "ink", "hysteresis", tr, GAP_PX)
@@ -1172,7 +1247,7 @@ def _segment_turned(loc: Located, ink: np.ndarray, k: int, reference: ReferenceC
         w = segment.segment_coverage(coverage, reference, cfg, loc.frame, "hysteresis", tr, GAP_PX)
         return _finish(w, to_box, det)
     # a small writing: segment it zoomed to the reference's size, then map back into the box
-    coverage, tr = segment.normalise(ink, size, "ink", ref_box)
+    coverage, tr = in_ink_frame or segment.normalise(ink, size, "ink", ref_box)
     coverage = _drop_dust(coverage, DUST_PX)
     det["zoomed"] = round(float(tr[0, 0] * WORK_PX / size), 3)
     zw = segment.segment_coverage(coverage, reference, cfg, loc.frame, "hysteresis", tr, GAP_PX)
@@ -1224,7 +1299,8 @@ def _drop_edge_blobs(ink: np.ndarray, band: int, share: float = 0.5) -> np.ndarr
     return ink & ~drop[labels]
 
 
-def _orientation(ink: np.ndarray, reference: ReferenceCharacter, loc: Located
+def _orientation(ink: np.ndarray, reference: ReferenceCharacter, loc: Located,
+                 in_ink_frame: dict[int, tuple[np.ndarray, np.ndarray]] | None = None
                  ) -> tuple[int, int | None]:
     """(clockwise quarter turns that put the writing upright, the rival turn when the fit
     cannot tell them apart, else None) — without markers.
@@ -1234,7 +1310,8 @@ def _orientation(ink: np.ndarray, reference: ReferenceCharacter, loc: Located
     the writing turned each way (capped symmetric chamfer in the ink frame). A turn the
     picture's own orientation does not suggest is taken only when it fits clearly better
     (``TURN_GAIN``); a rival within that margin is returned for :func:`extract_photo` to read
-    both ways.
+    both ways. ``in_ink_frame`` (if given) receives, per turn, the turned ink normalised to
+    the ink frame (``segment.normalise``'s coverage and transform).
     """
     det = loc.detection
     on_sheet = det.get("method") == "sheet"
@@ -1246,7 +1323,9 @@ def _orientation(ink: np.ndarray, reference: ReferenceCharacter, loc: Located
     residual = {}
     for k in candidates:
         turned = np.rot90(ink, -k) if k else ink
-        cov, _ = segment.normalise(turned, size, "ink", ref_box)
+        cov, tr = segment.normalise(turned, size, "ink", ref_box)
+        if in_ink_frame is not None:
+            in_ink_frame[k] = (cov, tr)
         mask = cov >= 0.5
         if not mask.any():
             continue

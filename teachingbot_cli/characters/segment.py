@@ -291,8 +291,16 @@ def _line_width(ink: np.ndarray) -> float:
     """Mean stroke width of an ink mask: a band of width w has mean distance-to-edge w/4."""
     import cv2
 
-    dist = cv2.distanceTransform(ink.astype(np.uint8), cv2.DIST_L2, 3)
-    return 4.0 * float(dist[ink].mean()) if ink.any() else 0.0
+    u8 = ink.astype(np.uint8)
+    x, y, w, h = cv2.boundingRect(u8)
+    if w == 0:
+        return 0.0
+    # the ink's box and a pixel of paper around it: the same distances (every ink pixel's
+    # nearest paper pixel lies within), in the same order, on fewer pixels
+    y0, x0 = max(y - 1, 0), max(x - 1, 0)
+    y1, x1 = min(y + h + 1, ink.shape[0]), min(x + w + 1, ink.shape[1])
+    dist = cv2.distanceTransform(u8[y0:y1, x0:x1], cv2.DIST_L2, 3)
+    return 4.0 * float(dist[u8[y0:y1, x0:x1] > 0].mean())
 
 
 def normalise(ink: np.ndarray, size: int, frame: Frame,
@@ -322,9 +330,10 @@ def normalise(ink: np.ndarray, size: int, frame: Frame,
     else:
         raise DataError(f"unknown frame {frame!r}: use 'box' or 'ink'")
     mask = ink
-    width_out = _line_width(ink) * min(sx, sy)
+    line_width = _line_width(ink)
+    width_out = line_width * min(sx, sy)
     if 0 < width_out < MIN_LINE_WIDTH_PX:
-        grow = int(np.ceil((MIN_LINE_WIDTH_PX / min(sx, sy) - _line_width(ink)) / 2))
+        grow = int(np.ceil((MIN_LINE_WIDTH_PX / min(sx, sy) - line_width) / 2))
         if grow > 0:
             k = 2 * grow + 1
             mask = cv2.dilate(ink.astype(np.uint8),

@@ -102,3 +102,46 @@ def test_a_line_that_does_not_show_has_no_width():
     lw, ink_w = photo.line_widths(np.zeros((100, 100), np.float32), np.zeros((100, 100), bool),
                                   (0.0, 50.0), (99.0, 50.0), reach=6.0)
     assert np.isnan(lw) and np.isnan(ink_w)
+
+
+def _reaches_edges(rho: float, c: float, sn: float, grown: np.ndarray, min_len_px: float) -> bool:
+    """The first checks of ``remove_straight_lines``, one line at a time, as it made them."""
+    h, w = grown.shape
+    t = np.arange(-(h + w), h + w, 1.0)
+    xs, ys = c * rho - t * sn, sn * rho + t * c
+    inside = (xs >= 0) & (xs < w) & (ys >= 0) & (ys < h)
+    xs, ys = xs[inside].astype(int), ys[inside].astype(int)
+    if len(xs) < min_len_px:
+        return False
+    idx = np.flatnonzero(grown[ys, xs])
+    return not (len(idx) == 0 or idx[0] > 0.03 * len(xs) or idx[-1] < 0.97 * len(xs) - 1)
+
+
+@pytest.mark.parametrize("shape", [(512, 512), (300, 170)])
+def test_lines_passed_over_beforehand_are_those_that_fail_the_first_checks(shape):
+    """``_may_reach_edges`` turns down, all lines at once, exactly the lines the one-by-one
+    checks turn down (near the picture's corners, along its edges and off it, it may leave
+    a line to them, never turn one down they keep)."""
+    rng = np.random.default_rng(shape[1])
+    h, w = shape
+    grown = np.zeros(shape, np.uint8)
+    for _ in range(25):  # printed lines edge to edge, strokes, specks
+        a = (int(rng.integers(-20, w + 20)), int(rng.integers(-20, h + 20)))
+        b = (int(rng.integers(-20, w + 20)), int(rng.integers(-20, h + 20)))
+        cv2.line(grown, a, b, 1, int(rng.integers(1, 6)))
+    cv2.line(grown, (0, h // 3), (w, h // 3), 1, 3)
+    cv2.line(grown, (w // 4, 0), (w // 4, h), 1, 3)
+    grown = grown > 0
+    theta = np.r_[np.arange(0, 720) * np.float32(np.pi / 360), rng.uniform(0, np.pi, 600)]
+    rho = np.r_[rng.uniform(-w, h + w, 720), rng.uniform(-0.2 * w, 1.2 * (h + w), 600)]
+    theta[:4], rho[:4] = [0.0, np.pi / 2, 0.0, np.pi / 2], [w // 4 + 0.5, h // 3, 0, h - 1]
+    theta = theta.astype(np.float32).astype(np.float64)  # as HoughLines gives them
+    cos = np.array([float(np.cos(t)) for t in theta])
+    sin = np.array([float(np.sin(t)) for t in theta])
+    min_len = 0.45 * min(h, w)
+    maybe = photo._may_reach_edges(rho, cos, sin, grown, min_len)
+    one_by_one = np.array([_reaches_edges(r, c, s, grown, min_len)
+                           for r, c, s in zip(rho, cos, sin, strict=True)])
+    assert one_by_one.sum() >= 4  # the test holds lines that pass
+    assert not (one_by_one & ~maybe).any()  # none they keep is turned down
+    assert (maybe == one_by_one).mean() > 0.99  # and almost all are told apart here

@@ -1160,3 +1160,22 @@ def test_an_end_is_prolonged_by_at_most_its_half_width_plus_1_px_and_a_junction_
     np.testing.assert_allclose(out[[0, -1]], [[20.0 - 1.5, 30.0], [40.0 + 1.5, 30.0]])
     out = segment._extend_ends(pts, ink, [2.0, 0.0], 0.5)
     np.testing.assert_allclose(out[[0, -1]], [[20.0 - 2.5, 30.0], [40.0, 30.0]])
+
+
+def test_the_line_width_on_the_inks_box_is_the_one_on_the_whole_picture():
+    """``_line_width`` measures on the ink's bounding box and a pixel around it: the same
+    figure, bit for bit, as the distance map of the whole picture gives, ink at the picture's
+    edges included."""
+    rng = np.random.default_rng(3)
+    for k in range(40):
+        shape = (int(rng.integers(20, 200)), int(rng.integers(20, 200)))
+        u8 = np.zeros(shape, np.uint8)
+        for _ in range(int(rng.integers(1, 6))):
+            a = (int(rng.integers(-5, shape[1] + 5)), int(rng.integers(-5, shape[0] + 5)))
+            b = (int(rng.integers(-5, shape[1] + 5)), int(rng.integers(-5, shape[0] + 5)))
+            cv2.line(u8, a, b, 1, int(rng.integers(1, 12)))
+        if k % 4 == 0:
+            u8[:, : int(rng.integers(1, 6))] = 1  # ink along an edge
+        ink = u8 > 0
+        whole = cv2.distanceTransform(u8, cv2.DIST_L2, 3)
+        assert segment._line_width(ink) == 4.0 * float(whole[ink].mean())
