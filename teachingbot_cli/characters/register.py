@@ -109,18 +109,36 @@ def _fit(p: np.ndarray, q: np.ndarray, w: np.ndarray) -> np.ndarray:
     return np.hstack([a, (qm - a @ pm)[:, None]])
 
 
-def _nearest(points: np.ndarray, targets: np.ndarray
+def _pair_buffers(n_points: int, n_targets: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Work arrays for :func:`_nearest` between ``n_points`` and ``n_targets`` points, for a
+    loop that pairs sets of these sizes again and again (fresh arrays of this size cost the
+    memory's first touch every time)."""
+    return (np.empty((n_points, n_targets)), np.empty((n_points, n_targets)),
+            np.empty((n_targets, n_points)))
+
+
+def _nearest(points: np.ndarray, targets: np.ndarray,
+             buffers: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None
              ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
     """Brute-force nearest neighbours both ways: the distance and index of each point's nearest
     target, and of each target's nearest point (first index on ties). The sets here are a few
-    hundred points, where one pass over all pairs is quicker than building a k-d tree."""
-    dd = np.subtract.outer(points[:, 0], targets[:, 0])
-    dy = np.subtract.outer(points[:, 1], targets[:, 1])
+    hundred points, where one pass over all pairs is quicker than building a k-d tree.
+    ``buffers`` (:func:`_pair_buffers` of these sizes) are used as work arrays."""
+    if buffers is None:
+        buffers = _pair_buffers(len(points), len(targets))
+    dd, dy, dd_t = buffers
+    # the differences points − targets, each row filled with its point first (the same
+    # numbers as np.subtract.outer, in less time)
+    dd[...] = points[:, 0:1]
+    dy[...] = points[:, 1:2]
+    dd -= np.ascontiguousarray(targets[:, 0])
+    dy -= np.ascontiguousarray(targets[:, 1])
     dd *= dd
     dy *= dy
     dd += dy
     j = dd.argmin(axis=1)
-    i = dd.T.copy().argmin(axis=1)
+    np.copyto(dd_t, dd.T)
+    i = dd_t.argmin(axis=1)
     return (np.sqrt(dd[np.arange(len(points)), j]), j,
             np.sqrt(dd[i, np.arange(len(targets))]), i)
 
@@ -170,8 +188,9 @@ def icp(points: np.ndarray, targets: np.ndarray, start: np.ndarray,
         m, _ = kernel.icp(points, targets, m, iterations, CAUCHY_PX, RIDGE, TOLERANCE)
         return _registration(m, points, targets)
     cat = np.concatenate
+    buffers = _pair_buffers(len(points), len(targets))
     for _ in range(iterations):
-        d1, j1, d2, i2 = _nearest(apply(m, points), targets)
+        d1, j1, d2, i2 = _nearest(apply(m, points), targets, buffers)
         w1 = 1.0 / (1.0 + (d1 / CAUCHY_PX) ** 2) / len(points)
         w2 = 1.0 / (1.0 + (d2 / CAUCHY_PX) ** 2) / len(targets)
         new = _fit(cat((points, points[i2])), cat((targets[j1], targets)), cat((w1, w2)))
@@ -244,8 +263,9 @@ def shift_stroke(stroke: np.ndarray, targets: np.ndarray, max_shift_px: float,
                               SHIFT_TOLERANCE)
         return pts + np.array([tx, ty])
     t = np.zeros(2)
+    buffers = _pair_buffers(len(pts), len(targets))
     for _ in range(iterations):
-        d, j, _, _ = _nearest(pts + t, targets)
+        d, j, _, _ = _nearest(pts + t, targets, buffers)
         w = 1.0 / (1.0 + (d / cauchy_px) ** 2)
         step = (w[:, None] * (targets[j] - (pts + t))).sum(axis=0) / w.sum()
         t = t + step

@@ -231,3 +231,21 @@ def test_the_numpy_path_does_not_load_numba():
                          timeout=120)
     assert out.returncode == 0, out.stderr
     assert out.stdout.split() == ["False", "False"]
+
+
+def test_nearest_pairs_with_reused_work_arrays_are_those_of_fresh_ones():
+    """The work arrays an ICP loop reuses leave nothing behind: each pairing is the one made
+    with fresh arrays, ties to the first index (points on the pixel grid, half a pixel
+    apart, tie often)."""
+    rng = np.random.default_rng(7)
+    targets = rng.integers(0, 40, (150, 2)) + 0.5
+    buffers = register._pair_buffers(90, len(targets))
+    for k in range(6):
+        points = rng.integers(0, 80, (90, 2)) / 2.0 if k % 2 else rng.uniform(0, 40, (90, 2))
+        reused = register._nearest(points, targets, buffers)
+        fresh = register._nearest(points, targets)
+        for a, b in zip(reused, fresh, strict=True):
+            assert np.array_equal(a, b)
+        d2 = ((points[:, None, :] - targets[None, :, :]) ** 2).sum(axis=2)
+        assert np.array_equal(reused[1], d2.argmin(axis=1))
+        assert np.array_equal(reused[3], d2.argmin(axis=0))
