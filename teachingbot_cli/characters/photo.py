@@ -710,19 +710,29 @@ def ink_mask(dark: np.ndarray, px_per_mm: float, min_contrast: float,
     return InkMask(ink, strong_t, noise, contrast)
 
 
-def pen_width(ink: np.ndarray) -> float:
-    """The writing's line width (px): mean width of the largest blobs (4 × the mean distance
-    to the edge, as for a band), so that dust does not count."""
+def _blobs(ink: np.ndarray) -> tuple[int, np.ndarray, np.ndarray]:
+    """The ink's 8-connected blobs: (count with the background, labels, stats) as OpenCV's
+    ``connectedComponentsWithStats`` gives them."""
     import cv2
 
     n, labels, stats, _ = cv2.connectedComponentsWithStats(ink.astype(np.uint8), connectivity=8)
+    return n, labels, stats
+
+
+def pen_width(ink: np.ndarray, blobs: tuple[int, np.ndarray, np.ndarray] | None = None
+              ) -> float:
+    """The writing's line width (px): mean width of the largest blobs (4 × the mean distance
+    to the edge, as for a band), so that dust does not count. ``blobs``: :func:`_blobs` of
+    ``ink``, if made already."""
+    import cv2
+
+    n, labels, stats = blobs if blobs is not None else _blobs(ink)
     if n <= 1:
         return 0.0
     areas = stats[1:, cv2.CC_STAT_AREA]
-    big = 1 + np.flatnonzero(areas >= 0.5 * areas.max())
-    mask = np.isin(labels, big)
-    dist = cv2.distanceTransform(mask.astype(np.uint8), cv2.DIST_L2, 3)
-    return 4.0 * float(dist[mask].mean())
+    big = np.r_[False, areas >= 0.5 * areas.max()]
+    mask = labels > 0 if big[1:].all() else big[labels]
+    return segment._line_width(mask)
 
 
 def remove_specks(ink: np.ndarray, min_extent_px: float, dot_px: float = 0.0,
@@ -731,11 +741,21 @@ def remove_specks(ink: np.ndarray, min_extent_px: float, dot_px: float = 0.0,
     (a pen's dot is longer) that lie farther than ``near_px`` from every longer blob — the
     pieces of a dry-pen stroke lie close to each other and stay (checked twice, so that a
     chain of pieces is kept)."""
+    kept, removed, _ = _drop_specks(ink, min_extent_px, dot_px, near_px)
+    return kept, removed
+
+
+def _drop_specks(ink: np.ndarray, min_extent_px: float, dot_px: float = 0.0,
+                 near_px: float = 0.0, blobs: tuple[int, np.ndarray, np.ndarray] | None = None
+                 ) -> tuple[np.ndarray, int, int]:
+    """:func:`remove_specks`, and the largest extent (px) of a blob kept (0 if none): the
+    kept blobs are whole blobs of ``ink``, so this is what ``segment.specks_only`` would
+    measure on the result. ``blobs``: :func:`_blobs` of ``ink``, if made already."""
     import cv2
 
-    n, labels, stats, _ = cv2.connectedComponentsWithStats(ink.astype(np.uint8), connectivity=8)
+    n, labels, stats = blobs if blobs is not None else _blobs(ink)
     if n <= 1:
-        return ink, 0
+        return ink, 0, 0
     extent = np.r_[0, np.maximum(stats[1:, cv2.CC_STAT_WIDTH], stats[1:, cv2.CC_STAT_HEIGHT])]
     keep = extent >= max(min_extent_px, 1.0)
     keep[0] = False
@@ -754,7 +774,8 @@ def remove_specks(ink: np.ndarray, min_extent_px: float, dot_px: float = 0.0,
             kept |= close
             small &= ~close
         keep = kept
-    return keep[labels], int(n - 1 - keep.sum())
+    out = labels > 0 if keep[1:].all() else keep[labels]
+    return out, int(n - 1 - keep.sum()), int(extent[keep].max()) if keep.any() else 0
 
 
 def line_map(flat: np.ndarray) -> np.ndarray:
@@ -1159,12 +1180,13 @@ def extract_photo(image: np.ndarray, reference: ReferenceCharacter, box_mm: floa
         lines_bw[:band], lines_bw[-band:], lines_bw[:, :band], lines_bw[:, -band:] = 0, 0, 0, 0
     ink, n_lines = remove_straight_lines(ink, lines_bw, 0.45 * min(hh, ww),
                                          PRINTED_LINE_MM * px_mm, flat)
-    pw = pen_width(ink)
-    ink, n_specks = remove_specks(ink, SPECK_MM * px_mm, DOT_WIDTHS * pw,
-                                  max(GAP_MM * px_mm, 2.5 * pw))
+    blobs = _blobs(ink)
+    pw = pen_width(ink, blobs)
+    ink, n_specks, widest = _drop_specks(ink, SPECK_MM * px_mm, DOT_WIDTHS * pw,
+                                         max(GAP_MM * px_mm, 2.5 * pw), blobs)
     det.update({"ink_threshold": round(m.threshold, 4), "paper_noise": round(m.noise, 4),
                 "printed_lines_removed": n_lines, "specks_removed": n_specks})
-    if not ink.any() or segment.specks_only(ink, NO_INK_MM * px_mm):
+    if not ink.any() or widest < NO_INK_MM * px_mm:  # (segment.specks_only)
         return _no_ink(reference, loc, "only specks in the box, no writing")
     if loc.rotation_known:
         return _segment_turned(loc, ink, 0, reference, cfg)
@@ -1296,7 +1318,7 @@ def _drop_edge_blobs(ink: np.ndarray, band: int, share: float = 0.5) -> np.ndarr
     near = np.bincount(labels[edge & ink], minlength=n)
     drop = near > share * stats[:, cv2.CC_STAT_AREA]
     drop[0] = False
-    return ink & ~drop[labels]
+    return ink & ~drop[labels] if drop.any() else ink.astype(bool)
 
 
 def _orientation(ink: np.ndarray, reference: ReferenceCharacter, loc: Located,
