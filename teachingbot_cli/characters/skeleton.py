@@ -76,21 +76,39 @@ def _codes(img: np.ndarray) -> np.ndarray:
 
 
 def thin(mask: np.ndarray, method: Thinning = "guo_hall", max_iter: int = 1000) -> np.ndarray:
-    """One-pixel-wide skeleton of a boolean mask, same topology (Guo–Hall or Zhang–Suen)."""
+    """One-pixel-wide skeleton of a boolean mask, same topology (Guo–Hall or Zhang–Suen).
+
+    Each sub-iteration reads every pixel's neighbourhood code (:func:`_codes`) through a
+    3×3 filter of the code's bit weights and the deletion table through a lookup, on the
+    mask's bounding box only: a pixel's fate depends on its neighbours alone, and outside
+    the box there is nothing, so the skeleton is the same, pixel for pixel."""
+    import cv2
+
     if method not in ("guo_hall", "zhang_suen"):
         raise ValueError(f"unknown thinning method {method!r}")
-    img = np.ascontiguousarray(mask, dtype=np.uint8) & 1
-    luts = (_lut(method, 0), _lut(method, 1))
+    full = np.ascontiguousarray(mask, dtype=np.uint8) & 1
+    x, y, w, h = cv2.boundingRect(full)
+    out = np.zeros(full.shape, bool)
+    if w == 0:
+        return out
+    img = full[y:y + h, x:x + w].copy()
+    weights = np.zeros((3, 3), np.float32)  # bit k ↔ p(k+2), as in _codes
+    for k, (dr, dc) in enumerate(_OFFSETS):
+        weights[1 + dr, 1 + dc] = 1 << k
+    luts = tuple(_lut(method, sub).astype(np.uint8) for sub in (0, 1))
     for _ in range(max_iter):
         changed = False
         for lut in luts:
-            delete = lut[_codes(img)] & (img == 1)
+            code = cv2.filter2D(img, -1, weights, borderType=cv2.BORDER_CONSTANT)
+            delete = cv2.LUT(code, lut)
+            delete &= img
             if delete.any():
-                img[delete] = 0
+                img -= delete
                 changed = True
         if not changed:
             break
-    return img.astype(bool)
+    out[y:y + h, x:x + w] = img > 0
+    return out
 
 
 def binarise(image: np.ndarray, threshold: int = 128) -> np.ndarray:

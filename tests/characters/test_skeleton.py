@@ -120,3 +120,36 @@ def test_distances_are_scipys_bit_for_bit():
     assert 2000 * 400 > skeleton._NEAREST_BLOCK
     assert np.all(np.isinf(skeleton.nearest_distances(np.zeros((3, 2)), np.zeros((0, 2)))))
     assert skeleton.nearest_distances(np.zeros((0, 2)), np.ones((4, 2))).shape == (0,)
+
+
+def _thin_by_numpy(mask: np.ndarray, method: str) -> np.ndarray:
+    """Thinning as one whole-array numpy pass per sub-iteration over the whole picture
+    (``_codes`` and the table indexed directly): what ``thin`` must give, pixel for pixel."""
+    img = np.ascontiguousarray(mask, dtype=np.uint8) & 1
+    luts = (skeleton._lut(method, 0), skeleton._lut(method, 1))
+    while True:
+        changed = False
+        for lut in luts:
+            delete = lut[skeleton._codes(img)] & (img == 1)
+            if delete.any():
+                img[delete] = 0
+                changed = True
+        if not changed:
+            return img.astype(bool)
+
+
+@pytest.mark.parametrize("method", ["guo_hall", "zhang_suen"])
+def test_thinning_on_the_bounding_box_by_filter_and_lookup_is_the_whole_picture_s(method):
+    rng = np.random.default_rng(11)
+    for k in range(60):
+        shape = (128, 128) if k % 2 else (int(rng.integers(3, 90)), int(rng.integers(3, 90)))
+        u8 = np.zeros(shape, np.uint8)
+        for _ in range(int(rng.integers(0, 8))):
+            a = (int(rng.integers(-5, shape[1] + 5)), int(rng.integers(-5, shape[0] + 5)))
+            b = (int(rng.integers(-5, shape[1] + 5)), int(rng.integers(-5, shape[0] + 5)))
+            cv2.line(u8, a, b, 1, int(rng.integers(1, 14)))
+        if k % 5 == 0:
+            u8 |= (rng.random(shape) < 0.3).astype(np.uint8)  # speckle
+        if k % 7 == 0:
+            u8[:, :3] = 1  # ink along the picture's edge
+        assert np.array_equal(skeleton.thin(u8 > 0, method), _thin_by_numpy(u8 > 0, method))
