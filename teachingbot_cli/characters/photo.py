@@ -831,7 +831,7 @@ def remove_straight_lines(ink: np.ndarray, lines_bw: np.ndarray, min_len_px: flo
     bands = np.zeros((h, w), bool)
     taken = np.zeros((h, w), bool)  # the lines found so far (strongest first)
     removed = 0
-    candidates: list[tuple[np.ndarray, float, float, np.ndarray]] = []
+    candidates: list[tuple[tuple[slice, slice], np.ndarray, float, float, np.ndarray]] = []
     done: list[tuple[float, float]] = []
     lines = lines[:400]  # strongest first; a Hough line a little tilted off a print is a
     cos = [float(np.cos(theta)) for theta in lines[:, 1]]  # rival of its own
@@ -917,45 +917,52 @@ def remove_straight_lines(ink: np.ndarray, lines_bw: np.ndarray, min_len_px: flo
         band = np.zeros((h, w), np.uint8)
         cv2.line(band, (int(round(p0[0])), int(round(p0[1]))),
                  (int(round(p1[0])), int(round(p1[1]))), 1, k)
+        # the band is kept as its bounding box (where all of it lies) and what it covers there
+        bx, by, bw_, bh_ = cv2.boundingRect(band)
+        box = np.s_[by:by + bh_, bx:bx + bw_]
         normal = np.array([-(p1 - p0)[1], (p1 - p0)[0]]) / max(float(np.linalg.norm(p1 - p0)), 1e-9)
-        candidates.append((band > 0, lw, ink_w, normal))
-        taken |= band > 0
+        candidates.append((box, band[box] > 0, lw, ink_w, normal))
+        taken[box] |= band[box] > 0
     if not candidates:
         return ink, 0
-    ink_dist = cv2.distanceTransform(ink.astype(np.uint8), cv2.DIST_L2, 3)  # the writing's width
-    on_lines = np.logical_or.reduce([c[0] for c in candidates])
+    on_lines = np.zeros((h, w), bool)
+    for box, band, *_ in candidates:
+        on_lines[box] |= band
     rest = ink & ~on_lines
-    writing_width = 4.0 * float(ink_dist[rest].mean()) if rest.sum() >= 20 else np.inf
+    writing_width = segment._line_width(ink, rest) if rest.sum() >= 20 else np.inf
     darkness = ink_darkness(flat) if flat is not None else None
     writing_dark = float(np.median(darkness[rest])) if darkness is not None and \
         rest.sum() >= 20 else np.inf
-    for band, lw, ink_w, normal in candidates:
+    # each band is looked at in its box: every pixel of it is there, in the same order
+    for box, band, lw, ink_w, normal in candidates:
         lighter = darkness is not None and \
-            float(np.median(darkness[band & lines_bw])) <= 0.6 * writing_dark
+            float(np.median(darkness[box][band & lines_bw[box]])) <= 0.6 * writing_dark
         if lw > max_width_px or (lw > 0.7 * writing_width and not lighter):
             continue  # as wide and dark as the writing, or wider than print: not print
-        bands |= band
+        bands[box] |= band
         # ink that runs across the line farther than the line's own ink is wide is a stroke
         # crossing it or lying along it wider than the line: an opening by a segment across
         # the line keeps exactly that
-        runs = _runs_across(out, normal, ink_w + 2.0)
-        cut = band & out & ~runs
+        runs = _runs_across(out, normal, ink_w + 2.0, box)
+        out_here = out[box]  # (a view: cutting there cuts the ink)
+        cut = band & out_here & ~runs
         if flat is not None and cut.any():
             # ink of another colour or clearly darker than the print along the line stays;
             # a colour is the direction of the darkness of its channels (the same for a
             # blurred line's pale edge as for its core), the print's is the line's pixels'
-            line_px = band & lines_bw & ~runs
-            dk = 1.0 - flat[line_px if line_px.sum() >= 20 else cut]
+            flat_here = flat[box]
+            line_px = band & lines_bw[box] & ~runs
+            dk = 1.0 - flat_here[line_px if line_px.sum() >= 20 else cut]
             print_tone = np.median(_tone(dk), axis=0)
             print_dark = float(np.percentile(dk.min(axis=1), 90))
-            here = 1.0 - flat[cut]
+            here = 1.0 - flat_here[cut]
             other = (np.abs(_tone(here) - print_tone).max(axis=1) > PRINT_COLOUR_TOL) | \
                 (here.min(axis=1) > print_dark + PRINT_DARKER_TOL)
             keep = np.zeros_like(cut)
             keep[cut] = other
             cut &= ~keep
         if cut.any():
-            out &= ~cut
+            out_here &= ~cut
             removed += 1
     if removed:  # what is left wholly on the lines (where two printed lines cross) is print too
         n, labels, stats, _ = cv2.connectedComponentsWithStats(out.astype(np.uint8),
@@ -1129,9 +1136,13 @@ def _run_through(on: np.ndarray, m: np.ndarray) -> np.ndarray:
     return np.where(on[np.arange(len(m)), m], right - left - 1, 0)
 
 
-def _runs_across(mask: np.ndarray, normal: np.ndarray, length: float) -> np.ndarray:
+def _runs_across(mask: np.ndarray, normal: np.ndarray, length: float,
+                 box: tuple[slice, slice] | None = None) -> np.ndarray:
     """The pixels of ``mask`` on a run longer than ``length`` px along ``normal``: an opening
-    by a segment of that length in that direction."""
+    by a segment of that length in that direction. With ``box`` (row and column slices)
+    only there: the opening is made on the box and a margin twice the segment's reach (an
+    opening sees no farther; at the picture's edges the margin is the edge, as it is for
+    the whole picture)."""
     import cv2
 
     L = int(np.ceil(length)) | 1
@@ -1140,7 +1151,14 @@ def _runs_across(mask: np.ndarray, normal: np.ndarray, length: float) -> np.ndar
     a = np.asarray(normal, float) * (L - 1) / 2
     cv2.line(kernel, (int(round(c - a[0])), int(round(c - a[1]))),
              (int(round(c + a[0])), int(round(c + a[1]))), 1, 1)
-    return cv2.morphologyEx(mask.astype(np.uint8), cv2.MORPH_OPEN, kernel) > 0
+    if box is None:
+        return cv2.morphologyEx(mask.astype(np.uint8), cv2.MORPH_OPEN, kernel) > 0
+    rows, cols = box
+    margin = 2 * (L + 2) + 2
+    y0, x0 = max(rows.start - margin, 0), max(cols.start - margin, 0)
+    y1, x1 = min(rows.stop + margin, mask.shape[0]), min(cols.stop + margin, mask.shape[1])
+    opened = cv2.morphologyEx(mask[y0:y1, x0:x1].astype(np.uint8), cv2.MORPH_OPEN, kernel)
+    return opened[rows.start - y0:rows.stop - y0, cols.start - x0:cols.stop - x0] > 0
 
 
 # -------------------------------------------------------------------------- extracting

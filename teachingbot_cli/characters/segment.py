@@ -287,8 +287,9 @@ def binarise_ink(grey: np.ndarray, config: SegmentationConfig) -> Binarised:
 
 # ------------------------------------------------------------------------- normalising
 
-def _line_width(ink: np.ndarray) -> float:
-    """Mean stroke width of an ink mask: a band of width w has mean distance-to-edge w/4."""
+def _line_width(ink: np.ndarray, over: np.ndarray | None = None) -> float:
+    """Mean stroke width of an ink mask: a band of width w has mean distance-to-edge w/4.
+    With ``over`` (a part of ``ink``) the mean is taken over that part's pixels only."""
     import cv2
 
     u8 = ink.astype(np.uint8)
@@ -300,7 +301,8 @@ def _line_width(ink: np.ndarray) -> float:
     y0, x0 = max(y - 1, 0), max(x - 1, 0)
     y1, x1 = min(y + h + 1, ink.shape[0]), min(x + w + 1, ink.shape[1])
     dist = cv2.distanceTransform(u8[y0:y1, x0:x1], cv2.DIST_L2, 3)
-    return 4.0 * float(dist[u8[y0:y1, x0:x1] > 0].mean())
+    part = u8[y0:y1, x0:x1] > 0 if over is None else over[y0:y1, x0:x1]
+    return 4.0 * float(dist[part].mean())
 
 
 def normalise(ink: np.ndarray, size: int, frame: Frame,

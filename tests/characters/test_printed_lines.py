@@ -145,3 +145,26 @@ def test_lines_passed_over_beforehand_are_those_that_fail_the_first_checks(shape
     assert one_by_one.sum() >= 4  # the test holds lines that pass
     assert not (one_by_one & ~maybe).any()  # none they keep is turned down
     assert (maybe == one_by_one).mean() > 0.99  # and almost all are told apart here
+
+
+def test_runs_across_a_line_in_its_box_are_those_of_the_whole_picture():
+    """The opening ``_runs_across`` makes on a band's box (and its margin) is the whole
+    picture's there, boxes on the picture's edges included."""
+    rng = np.random.default_rng(4)
+    for k in range(40):
+        h, w = int(rng.integers(40, 200)), int(rng.integers(40, 200))
+        mask = np.zeros((h, w), np.uint8)
+        for _ in range(int(rng.integers(1, 10))):
+            a = (int(rng.integers(-10, w + 10)), int(rng.integers(-10, h + 10)))
+            b = (int(rng.integers(-10, w + 10)), int(rng.integers(-10, h + 10)))
+            cv2.line(mask, a, b, 1, int(rng.integers(1, 15)))
+        mask = mask > 0
+        angle = rng.uniform(0, np.pi)
+        normal = np.array([np.cos(angle), np.sin(angle)])
+        length = float(rng.uniform(2, 16))
+        y0, x0 = int(rng.integers(0, h - 5)), int(rng.integers(0, w - 5))
+        y1 = h if k % 3 == 0 else int(rng.integers(y0 + 1, h + 1))
+        x1 = w if k % 4 == 0 else int(rng.integers(x0 + 1, w + 1))
+        box = np.s_[y0:y1, x0:x1]
+        whole = photo._runs_across(mask, normal, length)
+        assert np.array_equal(photo._runs_across(mask, normal, length, box), whole[box])
