@@ -106,7 +106,10 @@ def _fit(p: np.ndarray, q: np.ndarray, w: np.ndarray) -> np.ndarray:
     b00, b11 = spread[0, 0] + lam, spread[1, 1] + lam
     inv = np.array([[b11, -s01], [-s01, b00]]) / (b00 * b11 - s01 * s01)
     a = num @ inv
-    return np.hstack([a, (qm - a @ pm)[:, None]])
+    out = np.empty((2, 3))
+    out[:, :2] = a
+    out[:, 2] = qm - a @ pm
+    return out
 
 
 def _pair_buffers(n_points: int, n_targets: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:

@@ -442,15 +442,17 @@ class ExtractedWriting:
         }
 
 
-def _edge_costs(graph: skeleton.SkeletonGraph, node_dist: np.ndarray, sigma: float):
-    """Edge lengths ℓ of the skeleton graph reweighted by ℓ·(1 + (d/σ)²)."""
-    adj = graph.adjacency.tocoo()
+def _edge_costs(graph: skeleton.SkeletonGraph, node_dist: np.ndarray, sigma: float,
+                edges=None):
+    """Edge lengths ℓ of the skeleton graph reweighted by ℓ·(1 + (d/σ)²). ``edges``: the
+    graph's adjacency as a COO matrix, if made already."""
+    adj = edges if edges is not None else graph.adjacency.tocoo()
     d = 0.5 * (node_dist[adj.row] + node_dist[adj.col])
     return adj.row, adj.col, adj.data * (1.0 + (d / sigma) ** 2)
 
 
-def _entry_costs(uv: np.ndarray, stroke: np.ndarray, reach: float
-                 ) -> tuple[np.ndarray, np.ndarray]:
+def _entry_costs(uv: np.ndarray, stroke: np.ndarray, reach: float,
+                 dense: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
     """Where a stroke's path may begin, and at what cost (nodes, costs).
 
     A node may start the path if it lies within ``reach`` of the first half of the registered
@@ -459,9 +461,10 @@ def _entry_costs(uv: np.ndarray, stroke: np.ndarray, reach: float
     tracing the ink there (edges cost at least their length), so the path starts at the
     stroke's start when the learner's ink is there, and later only when it is not (a stroke
     begun too late, or far from where the registration puts it); the judging then sees the
-    shorter coverage.
+    shorter coverage. ``dense``: the stroke resampled at ½ px, if made already.
     """
-    dense = skeleton.resample(stroke, max(int(skeleton.polyline_length(stroke) * 2), 2))
+    if dense is None:
+        dense = skeleton.resample(stroke, max(int(skeleton.polyline_length(stroke) * 2), 2))
     s = skeleton.arc_length(dense)
     half = s <= s[-1] / 2 + 1e-9
     d = skeleton.pairwise_distances(uv, dense[half])
@@ -472,9 +475,10 @@ def _entry_costs(uv: np.ndarray, stroke: np.ndarray, reach: float
 
 
 def _stroke_path(graph: skeleton.SkeletonGraph, stroke: np.ndarray, sigma: float,
-                 reach: float) -> np.ndarray:
+                 reach: float, edges=None) -> np.ndarray:
     """Cheapest skeleton path from near the start to near the end of a registered ``stroke``
-    (node indices; empty when there is no ink near one of its halves)."""
+    (node indices; empty when there is no ink near one of its halves). ``edges``: the
+    graph's adjacency as a COO matrix, if made already."""
     from scipy import sparse
     from scipy.sparse.csgraph import dijkstra
 
@@ -482,8 +486,8 @@ def _stroke_path(graph: skeleton.SkeletonGraph, stroke: np.ndarray, sigma: float
     uv = graph.uv
     dense = skeleton.resample(stroke, max(int(skeleton.polyline_length(stroke) * 2), 2))
     node_dist = skeleton.nearest_distances(uv, dense)
-    rows, cols, costs = _edge_costs(graph, node_dist, sigma)
-    starts, start_cost = _entry_costs(uv, stroke, reach)
+    rows, cols, costs = _edge_costs(graph, node_dist, sigma, edges)
+    starts, start_cost = _entry_costs(uv, stroke, reach, dense)
     ends, end_cost = _entry_costs(uv, stroke[::-1], reach)
     if len(starts) == 0 or len(ends) == 0:
         return np.zeros(0, dtype=np.int64)
@@ -641,9 +645,10 @@ def segment_coverage(coverage: np.ndarray, reference: ReferenceCharacter,
                                             cfg.corridor_px) for s in registered]
 
     paths: list[np.ndarray] = []
+    edges = graph.adjacency.tocoo()  # (read by every stroke's path search)
     for stroke in registered:
         reach = 2.0 * cfg.tolerance_px
-        p = _stroke_path(graph, stroke, cfg.corridor_px, reach)
+        p = _stroke_path(graph, stroke, cfg.corridor_px, reach, edges)
         paths.append(_prolong_along_branch(graph, p, 4 * reach, stroke, cfg.tolerance_px)
                      if len(p) else p)
 
