@@ -1328,13 +1328,14 @@ def _drop_edge_blobs(ink: np.ndarray, band: int, share: float = 0.5) -> np.ndarr
     that runs into the edge lies mostly inside)."""
     import cv2
 
-    n, labels, stats, _ = cv2.connectedComponentsWithStats(ink.astype(np.uint8), connectivity=8)
+    n, labels = cv2.connectedComponents(ink.astype(np.uint8), connectivity=8)
     if n <= 1:
         return ink
+    ink = ink.astype(bool, copy=False)
     edge = np.zeros(ink.shape, bool)
     edge[:band], edge[-band:], edge[:, :band], edge[:, -band:] = True, True, True, True
     near = np.bincount(labels[edge & ink], minlength=n)
-    drop = near > share * stats[:, cv2.CC_STAT_AREA]
+    drop = near > share * np.bincount(labels[ink], minlength=n)  # each blob's area
     drop[0] = False
     return ink & ~drop[labels] if drop.any() else ink.astype(bool)
 

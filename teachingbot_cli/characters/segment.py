@@ -305,6 +305,24 @@ def _line_width(ink: np.ndarray, over: np.ndarray | None = None) -> float:
     return 4.0 * float(dist[part].mean())
 
 
+def _dilated(ink: np.ndarray, kernel: np.ndarray) -> np.ndarray:
+    """``cv2.dilate`` of the ink mask by ``kernel`` (centred), made on the ink's bounding box
+    and the kernel's reach around it: nothing reaches farther, so it is the whole picture's
+    dilation, pixel for pixel."""
+    import cv2
+
+    u8 = ink.astype(np.uint8)
+    x, y, w, h = cv2.boundingRect(u8)
+    out = np.zeros(ink.shape, bool)
+    if w == 0:
+        return out
+    r = max(kernel.shape) // 2 + 1
+    y0, x0 = max(y - r, 0), max(x - r, 0)
+    y1, x1 = min(y + h + r, ink.shape[0]), min(x + w + r, ink.shape[1])
+    out[y0:y1, x0:x1] = cv2.dilate(u8[y0:y1, x0:x1], kernel) > 0
+    return out
+
+
 def normalise(ink: np.ndarray, size: int, frame: Frame,
               ref_box: tuple[float, float, float, float] | None = None
               ) -> tuple[np.ndarray, np.ndarray]:
@@ -338,8 +356,7 @@ def normalise(ink: np.ndarray, size: int, frame: Frame,
         grow = int(np.ceil((MIN_LINE_WIDTH_PX / min(sx, sy) - line_width) / 2))
         if grow > 0:
             k = 2 * grow + 1
-            mask = cv2.dilate(ink.astype(np.uint8),
-                              cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (k, k))) > 0
+            mask = _dilated(ink, cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (k, k)))
     cov = mask.astype(np.float32)
     # continuous frame: u' = a·u + t; OpenCV's centre-integer frame differs by ½ on each side
     a, t = transform[:, :2], transform[:, 2]

@@ -1179,3 +1179,20 @@ def test_the_line_width_on_the_inks_box_is_the_one_on_the_whole_picture():
         ink = u8 > 0
         whole = cv2.distanceTransform(u8, cv2.DIST_L2, 3)
         assert segment._line_width(ink) == 4.0 * float(whole[ink].mean())
+
+
+def test_thin_ink_grown_on_its_box_is_the_whole_pictures_dilation():
+    """``_dilated`` (on the ink's box and the kernel's reach) gives ``cv2.dilate`` of the
+    whole picture, pixel for pixel, ink at the picture's edges included."""
+    rng = np.random.default_rng(5)
+    for k in range(40):
+        shape = (int(rng.integers(10, 200)), int(rng.integers(10, 200)))
+        u8 = np.zeros(shape, np.uint8)
+        for _ in range(int(rng.integers(0, 5))):
+            a = (int(rng.integers(-5, shape[1] + 5)), int(rng.integers(-5, shape[0] + 5)))
+            b = (int(rng.integers(-5, shape[1] + 5)), int(rng.integers(-5, shape[0] + 5)))
+            cv2.line(u8, a, b, 1, int(rng.integers(1, 4)))
+        size = 2 * int(rng.integers(1, 9)) + 1
+        kernel = cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (size, size))
+        whole = cv2.dilate(u8, kernel) > 0
+        assert np.array_equal(segment._dilated(u8 > 0, kernel), whole)
