@@ -51,3 +51,38 @@ def test_only_a_photo_of_the_printed_sheet_follows_weak_ink():
     plain = np.full_like(img, 255)
     cv2.rectangle(plain, (60, 200), (540, 680), (90, 90, 90), 2)
     assert not photo.locate(plain, 200.0, 128).own_sheet
+
+
+def test_the_specks_result_tells_the_no_ink_check_and_the_blobs_are_shared():
+    """``_drop_specks`` returns what ``remove_specks`` does and the largest kept blob's
+    extent, which is what ``segment.specks_only`` measures on the result; the blobs labelled
+    once give the pen width and the specks they give when each labels its own; the edge
+    blobs dropped by counting are those OpenCV's per-blob areas drop."""
+    from teachingbot_cli.characters import segment
+
+    rng = np.random.default_rng(2)
+    for _ in range(30):
+        u8 = np.zeros((160, 160), np.uint8)
+        for _ in range(int(rng.integers(0, 5))):  # strokes, some reaching the edge
+            a = (int(rng.integers(-10, 170)), int(rng.integers(-10, 170)))
+            b = (int(rng.integers(0, 160)), int(rng.integers(0, 160)))
+            cv2.line(u8, a, b, 1, int(rng.integers(2, 8)))
+        for _ in range(int(rng.integers(0, 30))):  # specks and dots
+            y, x = int(rng.integers(0, 158)), int(rng.integers(0, 158))
+            u8[y:y + int(rng.integers(1, 3)), x:x + int(rng.integers(1, 6))] = 1
+        ink = u8 > 0
+        blobs = photo._blobs(ink)
+        pw = photo.pen_width(ink)
+        assert photo.pen_width(ink, blobs) == pw
+        kept, removed, widest = photo._drop_specks(ink, 3.0, 3 * pw, 10.0, blobs)
+        alone, removed_alone = photo.remove_specks(ink, 3.0, 3 * pw, 10.0)
+        assert np.array_equal(kept, alone) and removed == removed_alone
+        if kept.any():
+            assert (widest < 12.0) == segment.specks_only(kept, 12.0)
+            assert not segment.specks_only(kept, widest) and segment.specks_only(kept, widest + 1)
+        n, labels, stats, _ = cv2.connectedComponentsWithStats(u8, connectivity=8)
+        edge = np.zeros(ink.shape, bool)
+        edge[:8], edge[-8:], edge[:, :8], edge[:, -8:] = True, True, True, True
+        drop = np.bincount(labels[edge & ink], minlength=n) > 0.5 * stats[:, cv2.CC_STAT_AREA]
+        drop[0] = False
+        assert np.array_equal(photo._drop_edge_blobs(ink, 8), ink & ~drop[labels])

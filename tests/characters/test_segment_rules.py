@@ -1185,7 +1185,7 @@ def test_thin_ink_grown_on_its_box_is_the_whole_pictures_dilation():
     """``_dilated`` (on the ink's box and the kernel's reach) gives ``cv2.dilate`` of the
     whole picture, pixel for pixel, ink at the picture's edges included."""
     rng = np.random.default_rng(5)
-    for k in range(40):
+    for _ in range(40):
         shape = (int(rng.integers(10, 200)), int(rng.integers(10, 200)))
         u8 = np.zeros(shape, np.uint8)
         for _ in range(int(rng.integers(0, 5))):
