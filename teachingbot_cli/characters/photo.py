@@ -1363,7 +1363,8 @@ def _orientation(ink: np.ndarray, reference: ReferenceCharacter, loc: Located,
     ref_pts = reference.waypoints.concatenated()
     residual = {}
     for k in candidates:
-        turned = np.rot90(ink, -k) if k else ink
+        # (a turned copy in memory order: the normalising reads it several times)
+        turned = np.ascontiguousarray(np.rot90(ink, -k)) if k else ink
         cov, tr = segment.normalise(turned, size, "ink", ref_box)
         if in_ink_frame is not None:
             in_ink_frame[k] = (cov, tr)
