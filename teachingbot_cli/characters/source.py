@@ -374,18 +374,13 @@ def remembered_sha1(path: Path, folder: Path | None = None) -> str:
     digest = sha1_of(path)
     if time.time_ns() - max(st.st_mtime_ns, st.st_ctime_ns) < _RACY_NS:
         return digest
-    tmp = None
+    from teachingbot_cli.config import atomic_write_text
+
     try:
-        folder.mkdir(parents=True, exist_ok=True)
-        fd, tmp = tempfile.mkstemp(dir=folder, prefix=stamp.name, suffix=".tmp")
-        with os.fdopen(fd, "w") as f:
-            json.dump({"file": str(path.resolve()), "identity": identity, "sha1": digest}, f)
-        os.chmod(tmp, 0o644)
-        os.replace(tmp, stamp)
-        tmp = None
+        atomic_write_text(stamp, json.dumps(
+            {"file": str(path.resolve()), "identity": identity, "sha1": digest}))
     except OSError:
-        if tmp is not None:
-            Path(tmp).unlink(missing_ok=True)
+        pass
     return digest
 
 
