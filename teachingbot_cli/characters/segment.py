@@ -287,21 +287,32 @@ def binarise_ink(grey: np.ndarray, config: SegmentationConfig) -> Binarised:
 
 # ------------------------------------------------------------------------- normalising
 
+def _ink_window(u8: np.ndarray, margin: int) -> tuple[slice, slice] | None:
+    """The rows and columns of the ink's bounding box grown by ``margin`` px (clipped to the
+    picture), or None when there is no ink: where a neighbourhood operation reaching at most
+    ``margin`` px gives what it gives on the whole picture."""
+    import cv2
+
+    x, y, w, h = cv2.boundingRect(u8)
+    if w == 0:
+        return None
+    return (slice(max(y - margin, 0), min(y + h + margin, u8.shape[0])),
+            slice(max(x - margin, 0), min(x + w + margin, u8.shape[1])))
+
+
 def _line_width(ink: np.ndarray, over: np.ndarray | None = None) -> float:
     """Mean stroke width of an ink mask: a band of width w has mean distance-to-edge w/4.
     With ``over`` (a part of ``ink``) the mean is taken over that part's pixels only."""
     import cv2
 
     u8 = ink.astype(np.uint8)
-    x, y, w, h = cv2.boundingRect(u8)
-    if w == 0:
+    # the ink's box and a pixel of paper around it: every ink pixel's nearest paper pixel
+    # lies within, so the same distances, in the same order, on fewer pixels
+    win = _ink_window(u8, 1)
+    if win is None:
         return 0.0
-    # the ink's box and a pixel of paper around it: the same distances (every ink pixel's
-    # nearest paper pixel lies within), in the same order, on fewer pixels
-    y0, x0 = max(y - 1, 0), max(x - 1, 0)
-    y1, x1 = min(y + h + 1, ink.shape[0]), min(x + w + 1, ink.shape[1])
-    dist = cv2.distanceTransform(u8[y0:y1, x0:x1], cv2.DIST_L2, 3)
-    part = u8[y0:y1, x0:x1] > 0 if over is None else over[y0:y1, x0:x1]
+    dist = cv2.distanceTransform(u8[win], cv2.DIST_L2, 3)
+    part = u8[win] > 0 if over is None else over[win]
     return 4.0 * float(dist[part].mean())
 
 
@@ -312,14 +323,10 @@ def _dilated(ink: np.ndarray, kernel: np.ndarray) -> np.ndarray:
     import cv2
 
     u8 = ink.astype(np.uint8)
-    x, y, w, h = cv2.boundingRect(u8)
     out = np.zeros(ink.shape, bool)
-    if w == 0:
-        return out
-    r = max(kernel.shape) // 2 + 1
-    y0, x0 = max(y - r, 0), max(x - r, 0)
-    y1, x1 = min(y + h + r, ink.shape[0]), min(x + w + r, ink.shape[1])
-    out[y0:y1, x0:x1] = cv2.dilate(u8[y0:y1, x0:x1], kernel) > 0
+    win = _ink_window(u8, max(kernel.shape) // 2 + 1)
+    if win is not None:
+        out[win] = cv2.dilate(u8[win], kernel) > 0
     return out
 
 
@@ -459,11 +466,9 @@ class ExtractedWriting:
         }
 
 
-def _edge_costs(graph: skeleton.SkeletonGraph, node_dist: np.ndarray, sigma: float,
-                edges=None):
-    """Edge lengths ℓ of the skeleton graph reweighted by ℓ·(1 + (d/σ)²). ``edges``: the
-    graph's adjacency as a COO matrix, if made already."""
-    adj = edges if edges is not None else graph.adjacency.tocoo()
+def _edge_costs(graph: skeleton.SkeletonGraph, node_dist: np.ndarray, sigma: float):
+    """Edge lengths ℓ of the skeleton graph reweighted by ℓ·(1 + (d/σ)²)."""
+    adj = graph.edges
     d = 0.5 * (node_dist[adj.row] + node_dist[adj.col])
     return adj.row, adj.col, adj.data * (1.0 + (d / sigma) ** 2)
 
@@ -492,10 +497,9 @@ def _entry_costs(uv: np.ndarray, stroke: np.ndarray, reach: float,
 
 
 def _stroke_path(graph: skeleton.SkeletonGraph, stroke: np.ndarray, sigma: float,
-                 reach: float, edges=None) -> np.ndarray:
+                 reach: float) -> np.ndarray:
     """Cheapest skeleton path from near the start to near the end of a registered ``stroke``
-    (node indices; empty when there is no ink near one of its halves). ``edges``: the
-    graph's adjacency as a COO matrix, if made already."""
+    (node indices; empty when there is no ink near one of its halves)."""
     from scipy import sparse
     from scipy.sparse.csgraph import dijkstra
 
@@ -503,7 +507,7 @@ def _stroke_path(graph: skeleton.SkeletonGraph, stroke: np.ndarray, sigma: float
     uv = graph.uv
     dense = skeleton.resample(stroke, max(int(skeleton.polyline_length(stroke) * 2), 2))
     node_dist = skeleton.nearest_distances(uv, dense)
-    rows, cols, costs = _edge_costs(graph, node_dist, sigma, edges)
+    rows, cols, costs = _edge_costs(graph, node_dist, sigma)
     starts, start_cost = _entry_costs(uv, stroke, reach, dense)
     ends, end_cost = _entry_costs(uv, stroke[::-1], reach)
     if len(starts) == 0 or len(ends) == 0:
@@ -662,10 +666,9 @@ def segment_coverage(coverage: np.ndarray, reference: ReferenceCharacter,
                                             cfg.corridor_px) for s in registered]
 
     paths: list[np.ndarray] = []
-    edges = graph.adjacency.tocoo()  # (read by every stroke's path search)
     for stroke in registered:
         reach = 2.0 * cfg.tolerance_px
-        p = _stroke_path(graph, stroke, cfg.corridor_px, reach, edges)
+        p = _stroke_path(graph, stroke, cfg.corridor_px, reach)
         paths.append(_prolong_along_branch(graph, p, 4 * reach, stroke, cfg.tolerance_px)
                      if len(p) else p)
 

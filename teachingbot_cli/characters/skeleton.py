@@ -24,7 +24,7 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 from dataclasses import dataclass
-from functools import cache
+from functools import cache, cached_property
 from typing import Literal
 
 import numpy as np
@@ -136,6 +136,11 @@ class SkeletonGraph:
 
     def degrees(self) -> np.ndarray:
         return np.diff(self.adjacency.indptr)
+
+    @cached_property
+    def edges(self):  # noqa: ANN201 - a scipy.sparse.coo_matrix
+        """The adjacency as a COO matrix (row, col, data per edge), made once per graph."""
+        return self.adjacency.tocoo()
 
 
 def skeleton_graph(skeleton: np.ndarray) -> SkeletonGraph:
