@@ -23,6 +23,7 @@ from teachingbot_cli.characters.segment import (
 )
 from teachingbot_cli.characters.types import Waypoints
 from teachingbot_cli.errors import DataError
+from tests.characters.conftest import random_lines
 
 CFG = SegmentationConfig()
 
@@ -1169,11 +1170,7 @@ def test_the_line_width_on_the_inks_box_is_the_one_on_the_whole_picture():
     rng = np.random.default_rng(3)
     for k in range(40):
         shape = (int(rng.integers(20, 200)), int(rng.integers(20, 200)))
-        u8 = np.zeros(shape, np.uint8)
-        for _ in range(int(rng.integers(1, 6))):
-            a = (int(rng.integers(-5, shape[1] + 5)), int(rng.integers(-5, shape[0] + 5)))
-            b = (int(rng.integers(-5, shape[1] + 5)), int(rng.integers(-5, shape[0] + 5)))
-            cv2.line(u8, a, b, 1, int(rng.integers(1, 12)))
+        u8 = random_lines(rng, shape, 1, 5, 11)
         if k % 4 == 0:
             u8[:, : int(rng.integers(1, 6))] = 1  # ink along an edge
         ink = u8 > 0
@@ -1187,11 +1184,7 @@ def test_thin_ink_grown_on_its_box_is_the_whole_pictures_dilation():
     rng = np.random.default_rng(5)
     for _ in range(40):
         shape = (int(rng.integers(10, 200)), int(rng.integers(10, 200)))
-        u8 = np.zeros(shape, np.uint8)
-        for _ in range(int(rng.integers(0, 5))):
-            a = (int(rng.integers(-5, shape[1] + 5)), int(rng.integers(-5, shape[0] + 5)))
-            b = (int(rng.integers(-5, shape[1] + 5)), int(rng.integers(-5, shape[0] + 5)))
-            cv2.line(u8, a, b, 1, int(rng.integers(1, 4)))
+        u8 = random_lines(rng, shape, 0, 4, 3)
         size = 2 * int(rng.integers(1, 9)) + 1
         kernel = cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (size, size))
         whole = cv2.dilate(u8, kernel) > 0

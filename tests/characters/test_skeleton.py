@@ -7,6 +7,7 @@ import numpy as np
 import pytest
 
 from teachingbot_cli.characters import skeleton
+from tests.characters.conftest import random_lines
 
 METHODS = ["guo_hall", "zhang_suen"]
 
@@ -143,11 +144,7 @@ def test_thinning_on_the_bounding_box_by_filter_and_lookup_is_the_whole_picture_
     rng = np.random.default_rng(11)
     for k in range(60):
         shape = (128, 128) if k % 2 else (int(rng.integers(3, 90)), int(rng.integers(3, 90)))
-        u8 = np.zeros(shape, np.uint8)
-        for _ in range(int(rng.integers(0, 8))):
-            a = (int(rng.integers(-5, shape[1] + 5)), int(rng.integers(-5, shape[0] + 5)))
-            b = (int(rng.integers(-5, shape[1] + 5)), int(rng.integers(-5, shape[0] + 5)))
-            cv2.line(u8, a, b, 1, int(rng.integers(1, 14)))
+        u8 = random_lines(rng, shape, 0, 7, 13)
         if k % 5 == 0:
             u8 |= (rng.random(shape) < 0.3).astype(np.uint8)  # speckle
         if k % 7 == 0:
