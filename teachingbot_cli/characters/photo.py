@@ -620,8 +620,22 @@ def _turn_located(loc: Located, k: int) -> None:
     if k == 0:
         return
     hh, ww = loc.work.shape[:2]
-    loc.work = np.ascontiguousarray(np.rot90(loc.work, -k))
+    loc.work = _rotated(loc.work, k)
     loc.to_work = _turn(k, ww, hh) @ loc.to_work
+
+
+def _rotated(a: np.ndarray, k: int) -> np.ndarray:
+    """``a`` turned clockwise by k·90°, in memory order: ``np.rot90(a, -k)`` copied, by
+    OpenCV's rotation (the same values; a boolean mask is turned as its bytes)."""
+    import cv2
+
+    k %= 4
+    if k == 0:
+        return a
+    code = (cv2.ROTATE_90_CLOCKWISE, cv2.ROTATE_180, cv2.ROTATE_90_COUNTERCLOCKWISE)[k - 1]
+    if a.dtype == bool:
+        return cv2.rotate(np.ascontiguousarray(a).view(np.uint8), code).view(bool)
+    return cv2.rotate(a, code)
 
 
 # ---------------------------------------------------------------------------- cleaning
@@ -1265,11 +1279,13 @@ def _segment_turned(loc: Located, ink: np.ndarray, k: int, reference: ReferenceC
     ``segment.normalise`` gives for the turned ink in the ink frame, if made already."""
     size = reference.image_size
     det = loc.detection
-    if k:
-        _turn_located(loc, k)
-        ink = np.ascontiguousarray(np.rot90(ink, -k))
-        det["turned_deg"] = (det.get("turned_deg", 0) + 90 * k) % 360
     to_work = loc.to_work
+    if k:
+        # the map of the work image turned (the image itself is not needed from here on)
+        hh, ww = loc.work.shape[:2]
+        to_work = _turn(k, ww, hh) @ to_work
+        ink = _rotated(ink, k)
+        det["turned_deg"] = (det.get("turned_deg", 0) + 90 * k) % 360
     ref_box = reference.ink_bbox()
     if loc.frame == "ink":
         coverage, tr = in_ink_frame or segment.normalise(ink, size, "ink", ref_box)
@@ -1364,7 +1380,7 @@ def _orientation(ink: np.ndarray, reference: ReferenceCharacter, loc: Located,
     residual = {}
     for k in candidates:
         # (a turned copy in memory order: the normalising reads it several times)
-        turned = np.ascontiguousarray(np.rot90(ink, -k)) if k else ink
+        turned = _rotated(ink, k)
         cov, tr = segment.normalise(turned, size, "ink", ref_box)
         if in_ink_frame is not None:
             in_ink_frame[k] = (cov, tr)
