@@ -165,9 +165,9 @@ def _warp(bgr: np.ndarray, to_work: np.ndarray, size: tuple[int, int]) -> np.nda
                               flags=cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE)
     if out.dtype != np.uint8:
         return out
-    f = out.astype(np.float32)
-    f /= 255.0
-    return f
+    # uint8 → float32 and ÷ 255 in one pass (each value converted, then divided in float32,
+    # as astype and an in-place division do)
+    return np.divide(out, np.float32(255.0), dtype=np.float32)
 
 
 def _scale(factor_x: float, factor_y: float | None = None) -> np.ndarray:
@@ -458,8 +458,9 @@ def _lines_of_sides(points: np.ndarray, quad: np.ndarray, band: float) -> np.nda
         length = float(np.linalg.norm(ab))
         if length == 0:
             return None
-        t = ((points - a) @ ab) / length ** 2
-        dist = np.abs((points - a) @ np.array([-ab[1], ab[0]]) / length)
+        rel = points - a
+        t = (rel @ ab) / length ** 2
+        dist = np.abs(rel @ np.array([-ab[1], ab[0]]) / length)
         sel = points[(dist < band) & (t > 0.08) & (t < 0.92)]
         if len(sel) < 10:
             return None
@@ -517,7 +518,7 @@ def find_box(darkness: np.ndarray) -> np.ndarray | None:
         best, best_area = quad, area
     if best is None:
         return None
-    pts = np.argwhere(bw > 0)[:, ::-1].astype(np.float64) + 0.5
+    pts = cv2.findNonZero(bw).reshape(-1, 2).astype(np.float64) + 0.5  # (x, y), row by row
     refined = _lines_of_sides(pts, best + 0.5, band=max(4.0, 0.012 * max(h, w)))
     return refined if refined is not None else best + 0.5
 
@@ -559,7 +560,9 @@ def _without_markers(bgr, grey8, box_mm, size, frame, key, detection) -> Located
     flat = flatten(sheet_img)
     box = None
     if frame in ("auto", "box"):
-        box = find_box(print_darkness(flat) * 255.0)
+        dark = print_darkness(flat)
+        dark *= 255.0
+        box = find_box(dark)
     if box is not None:
         import cv2
 
@@ -660,12 +663,16 @@ def flatten(bgr: np.ndarray, stroke_px: float | None = None) -> np.ndarray:
 
 def print_darkness(flat: np.ndarray) -> np.ndarray:
     """Darkness of the darkest channel, 0–1: printed lines of any colour show."""
-    return 1.0 - np.minimum(np.minimum(flat[..., 0], flat[..., 1]), flat[..., 2])
+    out = np.minimum(flat[..., 0], flat[..., 1])
+    np.minimum(out, flat[..., 2], out=out)
+    return np.subtract(1.0, out, out=out)
 
 
 def ink_darkness(flat: np.ndarray) -> np.ndarray:
     """Darkness of the *brightest* channel: pens absorb all colours, printed grids one."""
-    return 1.0 - np.maximum(np.maximum(flat[..., 0], flat[..., 1]), flat[..., 2])
+    out = np.maximum(flat[..., 0], flat[..., 1])
+    np.maximum(out, flat[..., 2], out=out)
+    return np.subtract(1.0, out, out=out)
 
 
 @dataclass(frozen=True)
@@ -691,11 +698,9 @@ def ink_mask(dark: np.ndarray, px_per_mm: float, min_contrast: float,
     the page."""
     import cv2
 
-    d = cv2.GaussianBlur(dark.astype(np.float32), (0, 0), 0.8)
-    sample = d[::3, ::3]
-    med = float(np.median(sample))
-    noise = float(np.median(np.abs(sample - med))) * 1.4826 + 1e-4
-    top = float(np.percentile(sample, 99.7))
+    d = cv2.GaussianBlur(dark.astype(np.float32, copy=False), (0, 0), 0.8)
+    sample, med, noise = _paper_level(d)
+    top = float(np.percentile(sample, 99.7, overwrite_input=True))
     if top - med < max(min_contrast, 6 * noise):
         return None
     cand = d[d > med + 3 * noise]
@@ -718,7 +723,7 @@ def ink_mask(dark: np.ndarray, px_per_mm: float, min_contrast: float,
         near = cv2.dilate(strong.astype(np.uint8), cv2.getStructuringElement(
             cv2.MORPH_ELLIPSE, (2 * grow + 1, 2 * grow + 1))) > 0
         ink = strong | (weak & near)
-    contrast = float(np.percentile(d[ink], 90)) - med if ink.any() else 0.0
+    contrast = float(np.percentile(d[ink], 90, overwrite_input=True)) - med if ink.any() else 0.0
     if contrast < min_contrast:
         return None
     return InkMask(ink, strong_t, noise, contrast)
@@ -798,12 +803,20 @@ def line_map(flat: np.ndarray) -> np.ndarray:
     pieces)."""
     import cv2
 
-    d = cv2.GaussianBlur(1.0 - np.minimum(np.minimum(flat[..., 0], flat[..., 1]), flat[..., 2]),
-                         (0, 0), 0.8)
-    sample = d[::3, ::3]
-    med = float(np.median(sample))
-    noise = float(np.median(np.abs(sample - med))) * 1.4826 + 1e-4
+    d = cv2.GaussianBlur(print_darkness(flat), (0, 0), 0.8)
+    _, med, noise = _paper_level(d)
     return d > med + max(5 * noise, 0.03)
+
+
+def _paper_level(d: np.ndarray) -> tuple[np.ndarray, float, float]:
+    """The paper's level in a darkness map and its noise: the median of every third pixel
+    each way, and 1.4826 × their median absolute deviation (a robust σ); with the sample, a
+    copy the medians reorder in place (order statistics do not depend on the order)."""
+    sample = d[::3, ::3].flatten()
+    med = float(np.median(sample, overwrite_input=True))
+    dev = sample - med
+    noise = float(np.median(np.abs(dev, out=dev), overwrite_input=True)) * 1.4826 + 1e-4
+    return sample, med, noise
 
 
 def remove_straight_lines(ink: np.ndarray, lines_bw: np.ndarray, min_len_px: float,
@@ -1087,7 +1100,7 @@ def line_shade(flat: np.ndarray | None, lines_bw: np.ndarray) -> np.ndarray:
     flattened picture (a line of any colour shows), or the line map itself without it."""
     if flat is None:
         return lines_bw.astype(np.float32)
-    return print_darkness(flat).astype(np.float32)
+    return print_darkness(flat).astype(np.float32, copy=False)
 
 
 def line_widths(shade: np.ndarray, ink: np.ndarray, p0, p1, reach: float,

@@ -86,3 +86,41 @@ def test_the_specks_result_tells_the_no_ink_check_and_the_blobs_are_shared():
         drop = np.bincount(labels[edge & ink], minlength=n) > 0.5 * stats[:, cv2.CC_STAT_AREA]
         drop[0] = False
         assert np.array_equal(photo._drop_edge_blobs(ink, 8), ink & ~drop[labels])
+
+
+def test_the_in_place_and_opencv_forms_give_numpys_values():
+    """What the pipeline computes another way gives the same values as the plain numpy form:
+    turns (OpenCV's rotation against ``rot90``, for masks, grey and colour pictures), the
+    paper's level and noise (medians and a percentile of one reordered copy against each on
+    the strided sample), the darkest and brightest channel's darkness, the warp's conversion
+    to [0, 1], and the line pixels row by row (OpenCV's ``findNonZero`` against
+    ``argwhere``)."""
+    rng = np.random.default_rng(5)
+    for shape in ((7, 5), (64, 33), (120, 121)):
+        for a in (rng.random(shape) > 0.7, rng.integers(0, 256, shape, dtype=np.uint8),
+                  rng.random(shape + (3,), dtype=np.float32)):
+            for k in range(-1, 6):
+                turned = photo._rotated(a, k)
+                assert turned.dtype == a.dtype and turned.flags.c_contiguous
+                assert np.array_equal(turned, np.rot90(a, -k))
+        for d in (rng.random(shape, dtype=np.float32) * 0.1, _paper(shape, 0.01, 3)):
+            sample, med, noise = photo._paper_level(d)
+            strided = d[::3, ::3]
+            assert med == float(np.median(strided))
+            assert noise == float(np.median(np.abs(strided - med))) * 1.4826 + 1e-4
+            assert float(np.percentile(sample, 99.7, overwrite_input=True)) == \
+                float(np.percentile(strided, 99.7))
+        flat = rng.random(shape + (3,), dtype=np.float32)
+        assert np.array_equal(photo.print_darkness(flat), 1.0 - np.minimum(
+            np.minimum(flat[..., 0], flat[..., 1]), flat[..., 2]))
+        assert np.array_equal(photo.ink_darkness(flat), 1.0 - np.maximum(
+            np.maximum(flat[..., 0], flat[..., 1]), flat[..., 2]))
+        bw = (rng.random(shape) > 0.6).astype(np.uint8) * 255
+        assert np.array_equal(cv2.findNonZero(bw).reshape(-1, 2), np.argwhere(bw > 0)[:, ::-1])
+    img = np.arange(256, dtype=np.uint8).reshape(16, 16)
+    bgr = cv2.merge([img, img[::-1], img.T])
+    warped = photo._warp(bgr, np.eye(3), (16, 16))
+    plain = cv2.warpPerspective(bgr, sheet._continuous_to_opencv(np.eye(3)), (16, 16),
+                                flags=cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE)
+    assert warped.dtype == np.float32
+    assert np.array_equal(warped, plain.astype(np.float32) / 255.0)
