@@ -204,18 +204,19 @@ def locate(image: np.ndarray, box_mm: float, size: int, frame: str = "auto",
         work = _warp(bgr, to_work, (WORK_PX, WORK_PX))
         detection["method"] = "image is the box"
         return Located("box", work, to_work, _scale(size / WORK_PX), detection)
+    pyramid = sheet.Pyramid(grey8)  # the marker and the sheet search shrink the same picture
     if frame in ("auto", "markers"):
-        markers = sheet.detect_markers(grey8, box_mm)
+        markers = sheet.detect_markers(grey8, box_mm, pyramid)
         detection["markers"] = [m.as_dict() for m in markers]
         if markers:
-            return _from_markers(bgr, grey8, markers, box_mm, size, key, detection)
+            return _from_markers(bgr, grey8, markers, box_mm, size, key, detection, pyramid)
         if frame == "markers":
             raise Refused("no sheet markers found in the photo: photograph the whole printed "
                           "sheet (all four corner markers in view), or use --frame auto")
-    return _without_markers(bgr, grey8, box_mm, size, frame, key, detection)
+    return _without_markers(bgr, grey8, box_mm, size, frame, key, detection, pyramid)
 
 
-def _from_markers(bgr, grey8, markers, box_mm, size, key, detection) -> Located:
+def _from_markers(bgr, grey8, markers, box_mm, size, key, detection, pyramid=None) -> Located:
     slots = sorted({m.slot for m in markers})
     labels = {}
     fixes = {}
@@ -256,12 +257,12 @@ def _from_markers(bgr, grey8, markers, box_mm, size, key, detection) -> Located:
         # the sheet's outline and the page layout (the marker says which corner is which),
         # else from the sheet and its printed border, the marker saying which way is up
         detection.update({"slot": slot, "label": label.encode() if label else None})
-        quad = find_sheet(grey8)
+        quad = find_sheet(grey8, pyramid)
         placed = _box_from_layout(quad, fix.markers[0], box_mm, size) if quad is not None \
             else None
         if placed is None:
             detection["method"] = "one marker: orientation only"
-            loc = _without_markers(bgr, grey8, box_mm, size, "auto", key, detection)
+            loc = _without_markers(bgr, grey8, box_mm, size, "auto", key, detection, pyramid)
             if loc.frame == "box":
                 loc.frame = "markers"
             loc.own_sheet = True
@@ -387,13 +388,14 @@ def _turn_of(image_to_box: np.ndarray) -> int:
 
 # ---------------------------------------------------------------------- no markers
 
-def find_sheet(grey8: np.ndarray) -> np.ndarray | None:
+def find_sheet(grey8: np.ndarray, pyramid: sheet.Pyramid | None = None) -> np.ndarray | None:
     """The paper's four corners (image px, continuous; TL, TR, BR, BL of the picture's view),
-    or None when no sheet stands out from a darker background (a scan, a close-up)."""
+    or None when no sheet stands out from a darker background (a scan, a close-up).
+    ``pyramid``: ``grey8``'s, if the marker search has shrunk it already."""
     import cv2
 
     h, w = grey8.shape
-    small = sheet.shrink(grey8, FIND_PX / max(h, w))
+    small = sheet.shrink(grey8, FIND_PX / max(h, w), pyramid)
     f = small.shape[1] / w
     sh, sw = small.shape
     blur = cv2.GaussianBlur(small, (0, 0), 2.0)
@@ -523,9 +525,9 @@ def find_box(darkness: np.ndarray) -> np.ndarray | None:
     return refined if refined is not None else best + 0.5
 
 
-def _without_markers(bgr, grey8, box_mm, size, frame, key, detection) -> Located:
+def _without_markers(bgr, grey8, box_mm, size, frame, key, detection, pyramid=None) -> Located:
     h, w = grey8.shape
-    quad = find_sheet(grey8) if frame in ("auto", "box") else None
+    quad = find_sheet(grey8, pyramid) if frame in ("auto", "box") else None
     detection["method"] = "sheet" if quad is not None else "whole image"
     if quad is not None:
         detection["sheet_corners_px"] = np.round(quad, 2).tolist()

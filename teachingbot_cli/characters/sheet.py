@@ -413,18 +413,36 @@ class Marker:
                 "corners_px": np.round(self.corners, 2).tolist()}
 
 
-def shrink(image: np.ndarray, factor: float) -> np.ndarray:
+class Pyramid:
+    """An image's Gaussian pyramid (``cv2.pyrDown`` halvings), each level made once, when it
+    is first asked for: the marker search and the sheet search shrink the same photo."""
+
+    def __init__(self, image: np.ndarray):
+        self._levels = [image]
+
+    def level(self, i: int) -> np.ndarray:
+        import cv2
+
+        while len(self._levels) <= i:
+            self._levels.append(cv2.pyrDown(self._levels[-1]))
+        return self._levels[i]
+
+
+def shrink(image: np.ndarray, factor: float, pyramid: Pyramid | None = None) -> np.ndarray:
     """``image`` scaled by ``factor`` ≤ 1, area-filtered (Gaussian pyramid halvings, then an
-    area resize of what remains: fast on large photos)."""
+    area resize of what remains: fast on large photos). ``pyramid``: ``image``'s, if other
+    steps shrink it too."""
     import cv2
 
     if factor >= 1:
         return image
     h, w = image.shape[:2]
     tw, th = max(int(round(w * factor)), 1), max(int(round(h * factor)), 1)
-    out = image
+    pyramid = pyramid or Pyramid(image)
+    out, level = image, 0
     while out.shape[1] / 2 >= tw * 1.05 and out.shape[0] / 2 >= th * 1.05:
-        out = cv2.pyrDown(out)
+        level += 1
+        out = pyramid.level(level)
     if out.shape[1] != tw or out.shape[0] != th:
         out = cv2.resize(out, (tw, th), interpolation=cv2.INTER_AREA)
     return out
@@ -439,7 +457,8 @@ def _detector():
         getattr(cv2.aruco, ARUCO_DICT)), params)
 
 
-def detect_markers(grey: np.ndarray, box_mm: float | None = None) -> list[Marker]:
+def detect_markers(grey: np.ndarray, box_mm: float | None = None,
+                   pyramid: Pyramid | None = None) -> list[Marker]:
     """The sheet markers in a uint8 grey image (looked for at about ``DETECT_SIDE`` px, corners
     refined on the full image). A marker id seen twice (two sheets in one photo) keeps the
     larger.
@@ -449,15 +468,17 @@ def detect_markers(grey: np.ndarray, box_mm: float | None = None) -> list[Marker
     ``refineDetectedMarkers`` with the box's four markers as a board): among the candidate
     squares the search rejected, one lying there whose cells read as that marker's, within a
     looser bit error than a marker found anywhere may have (a blurred marker's thin white cells
-    turn grey)."""
+    turn grey). ``pyramid``: ``grey``'s, if other steps shrink it too."""
     import cv2
 
     h, w = grey.shape
     # halved (Gaussian pyramid) until no more than 1/DETECT_AS_IS of DETECT_SIDE: an area
     # resize to exactly DETECT_SIDE would cost more than the larger search
-    small = grey
+    pyramid = pyramid or Pyramid(grey)
+    small, level = grey, 0
     while max(small.shape) * DETECT_AS_IS > DETECT_SIDE:
-        small = cv2.pyrDown(small)
+        level += 1
+        small = pyramid.level(level)
     scale = small.shape[1] / w
     detector = _detector()
     corners, ids = _detect(detector, small, box_mm)
@@ -467,7 +488,7 @@ def detect_markers(grey: np.ndarray, box_mm: float | None = None) -> list[Marker
         # none at all: in a dark, blurred photo the search can miss every marker at one scale
         # and see some at another; a look at half that size tells whether the sheet has any
         # (all an unmarked photo pays) before the full-size search
-        _, coarse = _detect(detector, cv2.pyrDown(small), None)
+        _, coarse = _detect(detector, pyramid.level(level + 1), None)
         retry = coarse is not None and len(coarse) > 0
     if retry and scale < 1:
         # small or blurred markers show at full size

@@ -175,3 +175,37 @@ def test_a_blurred_marker_is_recovered_where_the_layout_puts_it_and_none_is_inve
     blank = img.copy()
     blank[ya:yb, xa:xb] = 255
     assert [m.id for m in sheet.detect_markers(blank, 200.0)] == [1, 2, 3]
+
+
+def test_a_shared_pyramid_gives_what_each_search_makes_alone():
+    """The marker search and the sheet's shrinking read the levels of one pyramid: each level
+    is the pyrDown chain's, and the markers found and the shrunk copy are what each step
+    makes on its own, whichever step asks first (with markers, and with none to find)."""
+    lab = sheet.SheetLabel("P0-1", "口/pretest/1", 200.0, 0)
+    page = sheet.SheetPage(sheet.sheet_layout("a4", 200.0), (lab,))
+    img = cv2.cvtColor(sheet.render_page(page, 9.0), cv2.COLOR_BGR2GRAY)  # 1890 × 2673 px
+    desk = np.full((img.shape[0] + 400, img.shape[1] + 300), 60, np.uint8)
+    desk[150:150 + img.shape[0], 100:100 + img.shape[1]] = img
+    blank = np.full_like(desk, 60)
+    blank[150:150 + img.shape[0], 100:100 + img.shape[1]] = 250
+    for grey in (desk, blank):
+        pyr = sheet.Pyramid(grey)
+        chain = grey
+        for i in range(4):
+            assert np.array_equal(pyr.level(i), chain)
+            chain = cv2.pyrDown(chain)
+        for first_markers in (True, False):
+            pyr = sheet.Pyramid(grey)
+            steps = [lambda p, g=grey: sheet.detect_markers(g, 200.0, p),
+                     lambda p, g=grey: sheet.shrink(g, 720 / max(g.shape), p)]
+            if not first_markers:
+                steps.reverse()
+            for step in steps:
+                shared, alone = step(pyr), step(None)
+                if isinstance(alone, np.ndarray):
+                    assert np.array_equal(shared, alone)
+                else:
+                    assert [(m.id, m.corners.tolist()) for m in shared] == \
+                        [(m.id, m.corners.tolist()) for m in alone]
+    assert [m.id for m in sheet.detect_markers(desk, 200.0, sheet.Pyramid(desk))] == [0, 1, 2, 3]
+    assert sheet.detect_markers(blank, 200.0, sheet.Pyramid(blank)) == []
