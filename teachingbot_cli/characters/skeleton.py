@@ -215,7 +215,14 @@ def arc_length(points: np.ndarray) -> np.ndarray:
     p = np.asarray(points, float)
     if len(p) < 2:
         return np.zeros(len(p))
-    return np.r_[0.0, np.cumsum(np.linalg.norm(np.diff(p, axis=0), axis=1))]
+    # the segments' lengths as np.linalg.norm(np.diff(p, axis=0), axis=1) makes them (the
+    # squares summed along the row, then the root), summed up into the array's tail
+    d = p[1:] - p[:-1]
+    d *= d
+    out = np.empty(len(p))
+    out[0] = 0.0
+    np.cumsum(np.sqrt(np.add.reduce(d, axis=1)), out=out[1:])
+    return out
 
 
 def resample(points: np.ndarray, n: int) -> np.ndarray:
@@ -226,10 +233,16 @@ def resample(points: np.ndarray, n: int) -> np.ndarray:
     s = arc_length(p)
     if len(p) == 1 or s[-1] <= 0:
         return np.repeat(p[:1], n, axis=0)
-    keep = np.r_[True, np.diff(s) > 1e-12]
-    p, s = p[keep], s[keep]
+    keep = np.empty(len(s), bool)
+    keep[0] = True
+    np.greater(s[1:] - s[:-1], 1e-12, out=keep[1:])
+    if not keep.all():
+        p, s = p[keep], s[keep]
     t = np.linspace(0.0, s[-1], n)
-    return np.stack([np.interp(t, s, p[:, 0]), np.interp(t, s, p[:, 1])], axis=1)
+    out = np.empty((n, 2))
+    out[:, 0] = np.interp(t, s, p[:, 0])
+    out[:, 1] = np.interp(t, s, p[:, 1])
+    return out
 
 
 def smooth(points: np.ndarray, sigma_px: float, step_px: float = 0.25) -> np.ndarray:

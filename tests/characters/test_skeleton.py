@@ -150,3 +150,38 @@ def test_thinning_on_the_bounding_box_by_filter_and_lookup_is_the_whole_picture_
         if k % 7 == 0:
             u8[:, :3] = 1  # ink along the picture's edge
         assert np.array_equal(skeleton.thin(u8 > 0, method), _thin_by_numpy(u8 > 0, method))
+
+
+def test_arc_length_and_resample_are_the_diff_norm_and_stack_formulas_bit_for_bit():
+    """The cumulative arc length and the resampling fill their arrays in place: the same
+    numbers as ``np.r_[0, cumsum(norm(diff(p), axis=1))]`` and a stack of the two
+    interpolations (polylines with repeated points, pixel chains, single points)."""
+    def arc_length(p):
+        p = np.asarray(p, float)
+        if len(p) < 2:
+            return np.zeros(len(p))
+        return np.r_[0.0, np.cumsum(np.linalg.norm(np.diff(p, axis=0), axis=1))]
+
+    def resample(p, n):
+        p = np.asarray(p, float).reshape(-1, 2)
+        s = arc_length(p)
+        if len(p) == 1 or s[-1] <= 0:
+            return np.repeat(p[:1], n, axis=0)
+        keep = np.r_[True, np.diff(s) > 1e-12]
+        p, s = p[keep], s[keep]
+        t = np.linspace(0.0, s[-1], n)
+        return np.stack([np.interp(t, s, p[:, 0]), np.interp(t, s, p[:, 1])], axis=1)
+
+    rng = np.random.default_rng(0)
+    for k in range(400):
+        m = int(rng.integers(1, 80))
+        p = np.cumsum(rng.normal(0, rng.uniform(0.01, 5), (m, 2)), axis=0) + rng.uniform(0, 128, 2)
+        if k % 5 == 0 and m > 3:
+            p[m // 2] = p[m // 2 - 1]
+        if k % 7 == 0:
+            p = np.round(p) + 0.5
+        if k % 11 == 0:
+            p[:] = p[0]
+        assert np.array_equal(skeleton.arc_length(p), arc_length(p))
+        for n in (1, 2, 17, 64):
+            assert np.array_equal(skeleton.resample(p, n), resample(p, n))
