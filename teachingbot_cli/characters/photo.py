@@ -520,7 +520,7 @@ def find_box(darkness: np.ndarray) -> np.ndarray | None:
         best, best_area = quad, area
     if best is None:
         return None
-    pts = cv2.findNonZero(bw).reshape(-1, 2).astype(np.float64) + 0.5  # (x, y), row by row
+    pts = _nonzero_xy(bw).astype(np.float64) + 0.5  # (x, y), row by row
     refined = _lines_of_sides(pts, best + 0.5, band=max(4.0, 0.012 * max(h, w)))
     return refined if refined is not None else best + 0.5
 
@@ -903,7 +903,7 @@ def remove_straight_lines(ink: np.ndarray, lines_bw: np.ndarray, min_len_px: flo
             near_line = np.zeros((min(y1, h) - y0, min(x1, w) - x0), np.uint8)
             cv2.line(near_line, (int(round(p0[0])) - x0, int(round(p0[1])) - y0),
                      (int(round(p1[0])) - x0, int(round(p1[1])) - y0), 1, 9)
-            own = np.argwhere((near_line > 0) & lines_bw[y0:y1, x0:x1])[:, ::-1]
+            own = _nonzero_xy((near_line > 0) & lines_bw[y0:y1, x0:x1])
             if len(own) <= 20:
                 break
             own = (own[::max(1, len(own) // 300)] + [x0, y0]).astype(np.float32)
@@ -1002,6 +1002,25 @@ def remove_straight_lines(ink: np.ndarray, lines_bw: np.ndarray, min_len_px: flo
         printed[0] = False
         out &= ~printed[labels]
     return out, removed
+
+
+def _as_u8(mask: np.ndarray) -> np.ndarray:
+    """A mask as uint8 for OpenCV (set pixels nonzero): a uint8 mask as it is, a boolean
+    one's own bytes (no copy) when it is contiguous, else converted."""
+    if mask.dtype == np.uint8:
+        return mask
+    if mask.dtype == bool and mask.flags.c_contiguous:
+        return mask.view(np.uint8)
+    return mask.astype(np.uint8)
+
+
+def _nonzero_xy(mask: np.ndarray) -> np.ndarray:
+    """(x, y) of a mask's set pixels, row by row: ``np.argwhere(mask)[:, ::-1]`` by OpenCV's
+    ``findNonZero`` (int32, the same order)."""
+    import cv2
+
+    nz = cv2.findNonZero(_as_u8(mask))
+    return nz.reshape(-1, 2) if nz is not None else np.zeros((0, 2), np.int32)
 
 
 def _may_reach_edges(rho: np.ndarray, cos: np.ndarray, sin: np.ndarray, grown: np.ndarray,
@@ -1128,9 +1147,9 @@ def line_widths(shade: np.ndarray, ink: np.ndarray, p0, p1, reach: float,
     o = np.arange(-reach, reach + step / 2, step)
     pts = p0 + s[:, None, None] * d + o[None, :, None] * n  # samples × offsets × (x, y)
     mx, my = pts[..., 0].astype(np.float32), pts[..., 1].astype(np.float32)
-    prof = cv2.remap(shade.astype(np.float32), mx, my, cv2.INTER_LINEAR,
+    prof = cv2.remap(np.asarray(shade, np.float32), mx, my, cv2.INTER_LINEAR,
                      borderMode=cv2.BORDER_CONSTANT, borderValue=np.nan)
-    inked = cv2.remap(ink.astype(np.uint8), mx, my, cv2.INTER_NEAREST,
+    inked = cv2.remap(_as_u8(ink), mx, my, cv2.INTER_NEAREST,
                       borderMode=cv2.BORDER_CONSTANT, borderValue=0) > 0
     inside = ~np.isnan(prof).any(axis=1)
     if exclude is not None:

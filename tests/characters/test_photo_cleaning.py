@@ -93,7 +93,7 @@ def test_the_in_place_and_opencv_forms_give_numpys_values():
     turns (OpenCV's rotation against ``rot90``, for masks, grey and colour pictures), the
     paper's level and noise (medians and a percentile of one reordered copy against each on
     the strided sample), the darkest and brightest channel's darkness, the warp's conversion
-    to [0, 1], and the line pixels row by row (OpenCV's ``findNonZero`` against
+    to [0, 1], and the set pixels row by row (OpenCV's ``findNonZero`` against
     ``argwhere``)."""
     rng = np.random.default_rng(5)
     for shape in ((7, 5), (64, 33), (120, 121)):
@@ -116,7 +116,8 @@ def test_the_in_place_and_opencv_forms_give_numpys_values():
         assert np.array_equal(photo.ink_darkness(flat), 1.0 - np.maximum(
             np.maximum(flat[..., 0], flat[..., 1]), flat[..., 2]))
         bw = (rng.random(shape) > 0.6).astype(np.uint8) * 255
-        assert np.array_equal(cv2.findNonZero(bw).reshape(-1, 2), np.argwhere(bw > 0)[:, ::-1])
+        for mask in (bw, bw > 0, (bw > 0)[1::2, ::3], np.zeros(shape, bool)):
+            assert np.array_equal(photo._nonzero_xy(mask), np.argwhere(mask)[:, ::-1])
     img = np.arange(256, dtype=np.uint8).reshape(16, 16)
     bgr = cv2.merge([img, img[::-1], img.T])
     warped = photo._warp(bgr, np.eye(3), (16, 16))
