@@ -658,9 +658,11 @@ def flatten(bgr: np.ndarray, stroke_px: float | None = None) -> np.ndarray:
     paper = cv2.morphologyEx(small, cv2.MORPH_CLOSE, kernel, borderType=cv2.BORDER_REPLICATE)
     paper = cv2.GaussianBlur(paper, (0, 0), 1.5)  # smooth the plateaus, keep shadow edges
     paper = cv2.resize(paper, (w, h), interpolation=cv2.INTER_LINEAR)
-    den = np.maximum(paper, 0.03, out=paper)  # ≥ 0: an image over a positive brightness
+    # ≥ 0: an image over a positive brightness. (OpenCV's bounds, each channel's against the
+    # same value, give numpy's maximum and minimum of these finite pictures in half the time.)
+    den = cv2.max(paper, (0.03,) * 4, dst=paper)
     out = np.divide(bgr, den, out=den) if den.dtype == np.result_type(bgr, den) else bgr / den
-    return np.minimum(out, 1.0, out=out)
+    return cv2.min(out, (1.0,) * 4, dst=out)
 
 
 def print_darkness(flat: np.ndarray) -> np.ndarray:

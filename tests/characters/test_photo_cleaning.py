@@ -125,3 +125,26 @@ def test_the_in_place_and_opencv_forms_give_numpys_values():
                                 flags=cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE)
     assert warped.dtype == np.float32
     assert np.array_equal(warped, plain.astype(np.float32) / 255.0)
+
+
+def test_flattening_bounds_are_numpys_maximum_and_minimum():
+    """The flattening bounds the paper's brightness below and the result above by OpenCV's
+    per-channel bounds: numpy's maximum and minimum of the same arrays, colour or grey,
+    float32 or float64, with shadows darker than the bound."""
+    rng = np.random.default_rng(6)
+    for shape, dtype in (((120, 90, 3), np.float32), ((77, 131), np.float32),
+                         ((64, 64, 3), np.float64)):
+        light = np.linspace(0.0, 1.0, shape[1])[None, :] ** 3 * np.ones(shape[:2])
+        bgr = (light[..., None] if len(shape) == 3 else light) * rng.uniform(0.3, 1.0, shape)
+        bgr = bgr.astype(dtype)
+        h, w = shape[:2]
+        small = cv2.resize(bgr, (int(w * 0.25), int(h * 0.25)), interpolation=cv2.INTER_AREA)
+        k = int(max(5, 0.03 * max(h, w) * 0.25 * 2.5)) | 1
+        paper = cv2.morphologyEx(small, cv2.MORPH_CLOSE, np.ones((k, k), np.uint8),
+                                 borderType=cv2.BORDER_REPLICATE)
+        paper = cv2.resize(cv2.GaussianBlur(paper, (0, 0), 1.5), (w, h),
+                           interpolation=cv2.INTER_LINEAR)
+        assert (paper < 0.03).any() and (bgr / np.maximum(paper, 0.03) > 1).any()
+        expected = np.minimum(bgr / np.maximum(paper, 0.03), 1.0)
+        flat = photo.flatten(bgr)
+        assert flat.dtype == expected.dtype and np.array_equal(flat, expected)
