@@ -790,20 +790,31 @@ def _judge(statuses: list[StrokeStatus], found: list[np.ndarray | None],
     is larger: a learner's long stroke strays further than a short one and is still that
     stroke."""
     out = list(statuses)
+    # the share of each found path lying within 1.5 px of each other one, both ways from one
+    # matrix per pair
+    near_share: dict[tuple[int, int], float] = {}
+    for k, f in enumerate(found):
+        for j in range(k + 1, len(found)):
+            if f is None or found[j] is None:
+                continue
+            to_j, to_k = skeleton.nearest_both(f, found[j])
+            near_share[k, j] = float(np.mean(to_j <= 1.5))
+            near_share[j, k] = float(np.mean(to_k <= 1.5))
     for k, f in enumerate(found):
         if f is None:
             continue
         length = skeleton.polyline_length(registered[k])
         tol = max(cfg.tolerance_px, LENGTH_TOLERANCE * length)
         ref = skeleton.resample(registered[k], max(int(length * 2), 2))
-        cover = float(np.mean(skeleton.nearest_distances(ref, f) <= tol))
-        inside = float(np.mean(skeleton.nearest_distances(f, ref) <= tol))
+        ref_to_f, f_to_ref = skeleton.nearest_both(ref, f)
+        cover = float(np.mean(ref_to_f <= tol))
+        inside = float(np.mean(f_to_ref <= tol))
         shared = 0.0
         partner = -1
         for j, g in enumerate(found):
             if j == k or g is None:
                 continue
-            near = float(np.mean(skeleton.nearest_distances(f, g) <= 1.5))
+            near = near_share[k, j]
             if near > shared:
                 shared, partner = near, j
         overlap_penalty = max(0.0, shared - 0.3) / 0.7

@@ -335,6 +335,19 @@ def nearest_distances(points: np.ndarray, targets: np.ndarray) -> np.ndarray:
     return np.sqrt(out, out=out)
 
 
+def nearest_both(points: np.ndarray, targets: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """``(nearest_distances(points, targets), nearest_distances(targets, points))`` from one
+    matrix of squared distances (its rows' and its columns' least; Δ² is the same whichever
+    way the difference is taken), when that matrix fits in one of ``nearest_distances``'
+    blocks."""
+    p = np.asarray(points, float).reshape(-1, 2)
+    t = np.asarray(targets, float).reshape(-1, 2)
+    if len(p) == 0 or len(t) == 0 or len(p) * len(t) > _NEAREST_BLOCK:
+        return nearest_distances(p, t), nearest_distances(t, p)
+    sq = _squared_distances(p, t)
+    return np.sqrt(sq.min(axis=1)), np.sqrt(sq.min(axis=0))
+
+
 def concat(strokes: Sequence[np.ndarray]) -> np.ndarray:
     return np.concatenate([np.asarray(s, float).reshape(-1, 2) for s in strokes], axis=0)
 

@@ -185,3 +185,17 @@ def test_arc_length_and_resample_are_the_diff_norm_and_stack_formulas_bit_for_bi
         assert np.array_equal(skeleton.arc_length(p), arc_length(p))
         for n in (1, 2, 17, 64):
             assert np.array_equal(skeleton.resample(p, n), resample(p, n))
+
+
+def test_nearest_both_ways_from_one_matrix_is_each_way_alone():
+    """Both ways' nearest distances from one matrix are each way's own, bit for bit (empty
+    sets, NaN points, sets larger than one block)."""
+    rng = np.random.default_rng(1)
+    sizes = [(0, 5), (4, 0), (1, 1), (37, 120), (300, 260), (600, 500)]
+    for n, m in sizes:
+        a, b = rng.uniform(0, 128, (n, 2)), np.round(rng.uniform(0, 128, (m, 2))) + 0.5
+        if n > 30:
+            a[3] = np.nan
+        ab, ba = skeleton.nearest_both(a, b)
+        assert np.array_equal(ab, skeleton.nearest_distances(a, b), equal_nan=True)
+        assert np.array_equal(ba, skeleton.nearest_distances(b, a), equal_nan=True)
