@@ -474,7 +474,8 @@ def _edge_costs(graph: skeleton.SkeletonGraph, node_dist: np.ndarray, sigma: flo
 
 
 def _entry_costs(uv: np.ndarray, stroke: np.ndarray, reach: float,
-                 dense: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
+                 dense: np.ndarray | None = None, first_half: tuple | None = None
+                 ) -> tuple[np.ndarray, np.ndarray]:
     """Where a stroke's path may begin, and at what cost (nodes, costs).
 
     A node may start the path if it lies within ``reach`` of the first half of the registered
@@ -483,17 +484,35 @@ def _entry_costs(uv: np.ndarray, stroke: np.ndarray, reach: float,
     tracing the ink there (edges cost at least their length), so the path starts at the
     stroke's start when the learner's ink is there, and later only when it is not (a stroke
     begun too late, or far from where the registration puts it); the judging then sees the
-    shorter coverage. ``dense``: the stroke resampled at ½ px, if made already.
+    shorter coverage. ``dense``: the stroke resampled at ½ px, and ``first_half``:
+    :func:`_first_half` of it, if made already.
     """
     if dense is None:
         dense = skeleton.resample(stroke, max(int(skeleton.polyline_length(stroke) * 2), 2))
-    s = skeleton.arc_length(dense)
-    half = s <= s[-1] / 2 + 1e-9
-    d = skeleton.pairwise_distances(uv, dense[half])
+    s, half, d = first_half if first_half is not None else _first_half(uv, dense)
     near = np.flatnonzero(d.min(axis=1) <= reach)
     d = d[near]
     cost = np.where(d <= reach, ENDPOINT_WEIGHT * d + ALONG_WEIGHT * s[half][None, :], np.inf)
     return near, cost.min(axis=1)
+
+
+def _first_half(uv: np.ndarray, dense: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """A resampled stroke's arc length, which of its points lie on its first half, and every
+    node's distance to each of those (``skeleton.pairwise_distances``)."""
+    s = skeleton.arc_length(dense)
+    half = s <= s[-1] / 2 + 1e-9
+    return s, half, skeleton.pairwise_distances(uv, dense[half])
+
+
+def _node_distances(uv: np.ndarray, dense: np.ndarray, first: tuple) -> np.ndarray:
+    """``skeleton.nearest_distances(uv, dense)`` from the distances to the stroke's first half
+    (:func:`_first_half`, made for the entry costs) and those to the rest: the root is
+    monotonic, so the least of the roots is the root of the least square."""
+    node_dist = first[2].min(axis=1, initial=np.inf)
+    rest = dense[~first[1]]
+    if len(rest):
+        np.minimum(node_dist, skeleton.nearest_distances(uv, rest), out=node_dist)
+    return node_dist
 
 
 def _stroke_path(graph: skeleton.SkeletonGraph, stroke: np.ndarray, sigma: float,
@@ -506,9 +525,10 @@ def _stroke_path(graph: skeleton.SkeletonGraph, stroke: np.ndarray, sigma: float
     n = graph.n
     uv = graph.uv
     dense = skeleton.resample(stroke, max(int(skeleton.polyline_length(stroke) * 2), 2))
-    node_dist = skeleton.nearest_distances(uv, dense)
+    first = _first_half(uv, dense)
+    node_dist = _node_distances(uv, dense, first)
     rows, cols, costs = _edge_costs(graph, node_dist, sigma)
-    starts, start_cost = _entry_costs(uv, stroke, reach, dense)
+    starts, start_cost = _entry_costs(uv, stroke, reach, dense, first)
     ends, end_cost = _entry_costs(uv, stroke[::-1], reach)
     if len(starts) == 0 or len(ends) == 0:
         return np.zeros(0, dtype=np.int64)

@@ -227,3 +227,22 @@ def test_box_frame_refuses_a_non_square_image(refs):
     with pytest.raises(DataError, match="frame 'ink'"):
         extract_writing(img, refs["一"], frame="box")
     assert extract_writing(img, refs["一"], frame="ink").ok
+
+
+def test_node_distances_from_the_first_half_and_the_rest_are_the_whole_strokes():
+    """The path search's node-to-stroke distances, made from the entry costs' distances to
+    the stroke's first half and those to the rest, are ``nearest_distances`` to the whole
+    resampled stroke, bit for bit (short, degenerate and NaN strokes, no nodes)."""
+    from teachingbot_cli.characters import segment, skeleton
+
+    rng = np.random.default_rng(3)
+    for k in range(60):
+        uv = np.round(rng.uniform(0, 128, (int(rng.integers(0, 300)), 2))) + 0.5
+        pts = np.cumsum(rng.normal(0, 3, (int(rng.integers(2, 30)), 2)), axis=0) + 64
+        if k % 10 == 0:
+            pts[:] = pts[0]
+        dense = skeleton.resample(pts, max(int(skeleton.polyline_length(pts) * 2), 2))
+        if k % 7 == 0:
+            dense[-1] = np.nan
+        got = segment._node_distances(uv, dense, segment._first_half(uv, dense))
+        assert np.array_equal(got, skeleton.nearest_distances(uv, dense), equal_nan=True)
