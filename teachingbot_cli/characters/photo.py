@@ -721,7 +721,7 @@ def ink_mask(dark: np.ndarray, px_per_mm: float, min_contrast: float,
         keep = np.zeros(n, bool)
         keep[labels[strong]] = True
         keep[0] = False
-        ink = strong | keep[labels]
+        ink = strong | np.take(keep, labels)
     else:  # weak ink only next to strong ink (at most a pen's width away)
         grow = max(1, int(round(0.8 * px_per_mm)))
         near = cv2.dilate(strong.astype(np.uint8), cv2.getStructuringElement(
@@ -754,7 +754,7 @@ def pen_width(ink: np.ndarray, blobs: tuple[int, np.ndarray, np.ndarray] | None 
         return 0.0
     areas = stats[1:, cv2.CC_STAT_AREA]
     big = np.r_[False, areas >= 0.5 * areas.max()]
-    mask = labels > 0 if big[1:].all() else big[labels]
+    mask = labels > 0 if big[1:].all() else np.take(big, labels)
     return segment._line_width(mask)
 
 
@@ -788,16 +788,16 @@ def _drop_specks(ink: np.ndarray, min_extent_px: float, dot_px: float = 0.0,
         for _ in range(2):
             if not small.any() or not kept.any():
                 break
-            dist = cv2.distanceTransform((~kept[labels]).astype(np.uint8), cv2.DIST_L2, 3)
+            dist = cv2.distanceTransform((~np.take(kept, labels)).astype(np.uint8), cv2.DIST_L2, 3)
             # each small blob's distance to the nearest kept one: the least over its pixels
-            on = small[labels]
+            on = np.take(small, labels)
             nearest = np.full(n, np.inf)
             np.minimum.at(nearest, labels[on], dist[on])
             close = small & (nearest <= near_px)
             kept |= close
             small &= ~close
         keep = kept
-    out = labels > 0 if keep[1:].all() else keep[labels]
+    out = labels > 0 if keep[1:].all() else np.take(keep, labels)
     return out, int(n - 1 - keep.sum()), int(extent[keep].max()) if keep.any() else 0
 
 
@@ -1002,7 +1002,7 @@ def remove_straight_lines(ink: np.ndarray, lines_bw: np.ndarray, min_len_px: flo
         total = np.maximum(stats[:, cv2.CC_STAT_AREA], 1)
         printed = inside >= 0.9 * total
         printed[0] = False
-        out &= ~printed[labels]
+        out &= ~np.take(printed, labels)
     return out, removed
 
 
@@ -1389,7 +1389,7 @@ def _drop_edge_blobs(ink: np.ndarray, band: int, share: float = 0.5) -> np.ndarr
     near = np.bincount(labels[edge & ink], minlength=n)
     drop = near > share * np.bincount(labels[ink], minlength=n)  # each blob's area
     drop[0] = False
-    return ink & ~drop[labels] if drop.any() else ink.astype(bool)
+    return ink & ~np.take(drop, labels) if drop.any() else ink.astype(bool)
 
 
 def _orientation(ink: np.ndarray, reference: ReferenceCharacter, loc: Located,

@@ -278,7 +278,7 @@ def binarise_ink(grey: np.ndarray, config: SegmentationConfig) -> Binarised:
         raise NoInk("the image holds no ink")
     keep = np.zeros(n, dtype=bool)
     keep[1:] = areas >= config.speck_fraction * areas.sum()
-    ink = keep[labels]
+    ink = np.take(keep, labels)
     if ink.mean() > 0.5:
         raise DataError("more than half of the image is ink: expected dark writing on light "
                         "paper (is the image inverted or badly exposed?)")
