@@ -6,10 +6,14 @@ same M-step (responsibility sums + 10 ε, weighted means and covariances + ``reg
 diagonal, weights normalised), the same lower bound (mean log-likelihood per sample, computed in
 the E-step of each iteration from the parameters before its M-step) and the same stopping rule
 (``|Δ lower bound| < tol``, at most ``max_iter`` iterations; the parameters are those after the
-last M-step) — written as one compiled loop over samples and components. scikit-learn loops
+last M-step) — written as compiled loops over samples and components. scikit-learn loops
 over the components in Python in every E- and M-step; on the study's data (Z = 8 components,
-a few hundred to a few thousand samples in three dimensions) that loop is most of the fit's
-time, and the paper protocol makes 135 fits per participant (measured in ``docs/style.md``).
+a few hundred to a few thousand samples of [t, x, y]) that loop is most of the fit's time, and
+the paper protocol makes 135 fits per participant (measured in ``docs/style.md``). The samples
+are held as rows of one dimension each, so that the E-step's loops over samples compile to
+vector instructions, and the M-step makes a component's sums side by side; every sum is still
+taken term by term in the samples' order, so the fit does not depend on that layout (the
+layout changed the study's results in no bit).
 
 It is not bit-identical to scikit-learn (BLAS sums in another order), so ``tests/style/
 test_em.py`` holds it to scikit-learn on fits of simulated learners' writings with the same
@@ -70,67 +74,101 @@ def _precision_cholesky(cov, pchol, logdet):
 
 
 @njit(cache=True)
-def _e_step(x, weights, means, pchol, logdet, resp):
-    """Responsibilities into ``resp`` (N, Z); returns the mean log-likelihood per sample."""
-    n, d = x.shape
+def _e_step(xt, weights, means, pchol, logdet, resp, s, q, top, acc):
+    """Responsibilities into ``resp`` (Z, N), from the samples ``xt`` (d, N); returns the mean
+    log-likelihood per sample. ``s``, ``q``, ``top``, ``acc``: (N,) work arrays.
+
+    Every sample's log-density is the same sum, term for term and in the same order, as a loop
+    over samples would make; the loops run over the samples innermost, so that they compile to
+    vector instructions (nothing is reassociated: the sums across samples stay sequential)."""
+    d, n = xt.shape
     z_n = weights.shape[0]
     mu_p = np.empty((z_n, d))
     for z in range(z_n):
         for e in range(d):
-            s = 0.0
+            m = 0.0
             for k in range(d):
-                s += means[z, k] * pchol[z, k, e]
-            mu_p[z, e] = s
+                m += means[z, k] * pchol[z, k, e]
+            mu_p[z, e] = m
     log_w = np.log(weights)
-    row = np.empty(z_n)
+    c_d = d * LOG_2PI
+    for z in range(z_n):
+        q[:] = 0.0
+        for e in range(d):
+            s[:] = 0.0
+            for k in range(d):
+                p = pchol[z, k, e]
+                for i in range(n):
+                    s[i] += xt[k, i] * p
+            m = mu_p[z, e]
+            for i in range(n):
+                y = s[i] - m
+                q[i] += y * y
+        ld, lw = logdet[z], log_w[z]
+        row = resp[z]
+        for i in range(n):
+            row[i] = -0.5 * (c_d + q[i]) + ld + lw
+    top[:] = -np.inf
+    for z in range(z_n):
+        row = resp[z]
+        for i in range(n):
+            if row[i] > top[i]:
+                top[i] = row[i]
+    acc[:] = 0.0
+    for z in range(z_n):
+        row = resp[z]
+        for i in range(n):
+            acc[i] += math.exp(row[i] - top[i])
     total = 0.0
     for i in range(n):
-        top = -np.inf
-        for z in range(z_n):
-            q = 0.0
-            for e in range(d):
-                s = 0.0
-                for k in range(d):
-                    s += x[i, k] * pchol[z, k, e]
-                y = s - mu_p[z, e]
-                q += y * y
-            v = -0.5 * (d * LOG_2PI + q) + logdet[z] + log_w[z]
-            row[z] = v
-            if v > top:
-                top = v
-        acc = 0.0
-        for z in range(z_n):
-            acc += math.exp(row[z] - top)
-        norm = top + math.log(acc)
+        norm = top[i] + math.log(acc[i])
         total += norm
-        for z in range(z_n):
-            resp[i, z] = math.exp(row[z] - norm)
+        top[i] = norm
+    for z in range(z_n):
+        row = resp[z]
+        for i in range(n):
+            row[i] = math.exp(row[i] - top[i])
     return total / n
 
 
 @njit(cache=True)
-def _m_step(x, resp, reg_covar, weights, means, cov):
-    n, d = x.shape
-    z_n = resp.shape[1]
+def _m_step(xt, resp, reg_covar, weights, means, cov):
+    """Weights, means and covariances from the responsibilities ``resp`` (Z, N) of the samples
+    ``xt`` (3, N). Each sum over the samples is taken in their order, term for term as in
+    scikit-learn's M-step; the sums of one component are made side by side in one pass (means)
+    and a second (covariances), rather than one pass each."""
+    n = xt.shape[1]
+    z_n = resp.shape[0]
+    x0, x1, x2 = xt[0], xt[1], xt[2]
     nk_sum = 0.0
     for z in range(z_n):
+        r = resp[z]
         nk = 10.0 * EPS
+        s0 = s1 = s2 = 0.0
         for i in range(n):
-            nk += resp[i, z]
-        for k in range(d):
-            s = 0.0
-            for i in range(n):
-                s += resp[i, z] * x[i, k]
-            means[z, k] = s / nk
-        for a in range(d):
-            for b in range(a + 1):
-                s = 0.0
-                for i in range(n):
-                    s += resp[i, z] * (x[i, a] - means[z, a]) * (x[i, b] - means[z, b])
-                c = s / nk
-                cov[z, a, b] = c
-                cov[z, b, a] = c
-            cov[z, a, a] += reg_covar
+            ri = r[i]
+            nk += ri
+            s0 += ri * x0[i]
+            s1 += ri * x1[i]
+            s2 += ri * x2[i]
+        m0, m1, m2 = s0 / nk, s1 / nk, s2 / nk
+        c00 = c10 = c11 = c20 = c21 = c22 = 0.0
+        for i in range(n):
+            ri = r[i]
+            u0, u1, u2 = x0[i] - m0, x1[i] - m1, x2[i] - m2
+            c00 += ri * u0 * u0
+            c10 += ri * u1 * u0
+            c11 += ri * u1 * u1
+            c20 += ri * u2 * u0
+            c21 += ri * u2 * u1
+            c22 += ri * u2 * u2
+        means[z, 0], means[z, 1], means[z, 2] = m0, m1, m2
+        cov[z, 0, 0] = c00 / nk + reg_covar
+        cov[z, 1, 1] = c11 / nk + reg_covar
+        cov[z, 2, 2] = c22 / nk + reg_covar
+        cov[z, 1, 0] = cov[z, 0, 1] = c10 / nk
+        cov[z, 2, 0] = cov[z, 0, 2] = c20 / nk
+        cov[z, 2, 1] = cov[z, 1, 2] = c21 / nk
         weights[z] = nk
         nk_sum += nk
     for z in range(z_n):
@@ -139,12 +177,16 @@ def _m_step(x, resp, reg_covar, weights, means, cov):
 
 @njit(cache=True)
 def em_full(x, weights, means, pchol, reg_covar, tol, max_iter):
-    """EM from ``weights`` (Z,), ``means`` (Z, d) and precision Cholesky factors ``pchol``
-    (Z, d, d), updated in place; returns (status, n_iter, converged, lower_bound, covariances).
-    """
+    """EM on the samples ``x`` (N, 3) from ``weights`` (Z,), ``means`` (Z, 3) and precision
+    Cholesky factors ``pchol`` (Z, 3, 3), updated in place; returns (status, n_iter, converged,
+    lower_bound, covariances)."""
     n, d = x.shape
+    if d != 3:
+        raise ValueError("em_full: the samples must be (N, 3) rows of [t, x, y]")
     z_n = weights.shape[0]
-    resp = np.empty((n, z_n))
+    xt = np.ascontiguousarray(x.T)
+    resp = np.empty((z_n, n))
+    s, q, top, acc = np.empty(n), np.empty(n), np.empty(n), np.empty(n)
     cov = np.zeros((z_n, d, d))
     logdet = np.empty(z_n)
     for z in range(z_n):
@@ -157,8 +199,8 @@ def em_full(x, weights, means, pchol, reg_covar, tol, max_iter):
     it = 0
     for it in range(1, max_iter + 1):
         prev = lower
-        lower = _e_step(x, weights, means, pchol, logdet, resp)
-        _m_step(x, resp, reg_covar, weights, means, cov)
+        lower = _e_step(xt, weights, means, pchol, logdet, resp, s, q, top, acc)
+        _m_step(xt, resp, reg_covar, weights, means, cov)
         if not _precision_cholesky(cov, pchol, logdet):
             return NOT_PD, it, False, lower, cov
         if abs(lower - prev) < tol:
