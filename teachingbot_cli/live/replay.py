@@ -27,7 +27,6 @@ import numpy as np
 from teachingbot_cli.errors import DataError, TBError
 from teachingbot_cli.live import progress as live_progress
 from teachingbot_cli.live import scene
-from teachingbot_cli.live.server import json_bytes
 from teachingbot_cli.live.stream import DEFAULT_RATE_HZ, PEN_HZ, decimation
 from teachingbot_cli.record import samples as sample_codec
 from teachingbot_cli.record import schemas, topics
@@ -141,11 +140,11 @@ class Replay:
             if extra.get("page") and extra["page"] != page:
                 page = extra["page"]
                 items.append((start_ns, -1, scene.WORKSPACE, "foxglove.SceneUpdate",
-                              json_bytes(scene.workspace(page, start_ns))))
+                              schemas.encode_json(scene.workspace(page, start_ns))))
             tracker.writing_opened(w.key, meta.get("method", m.plan.methods.get(
                 w.key.split("/")[0], "")), guided)
             items.append((start_ns, -2, live_progress.PROGRESS, live_progress.SESSION_PROGRESS,
-                          json_bytes(tracker.message())))
+                          schemas.encode_json(tracker.message())))
             items.sort(key=lambda it: (it[0], it[1]))
             end_ns = items[-1][0]
             tracker.writing_done(w.key, w.status, len(m.writings) - len(self.entries)
@@ -153,7 +152,7 @@ class Replay:
             if w is self.entries[-1]:
                 tracker.finished()
             items.append((end_ns, 1 << 30, live_progress.PROGRESS,
-                          live_progress.SESSION_PROGRESS, json_bytes(tracker.message())))
+                          live_progress.SESSION_PROGRESS, schemas.encode_json(tracker.message())))
             server.begin_writing(start_ns)
             clock = self._play(server, items, clock, speed, stop)
             out.writings += 1
@@ -182,7 +181,7 @@ def _messages(data, start_ns: int, rate_hz: float) -> Iterator[Item]:
         if schema not in schemas.SCHEMAS:
             continue
         for i, msg in enumerate(msgs):
-            yield msg.log_time, i, topic, schema, json_bytes(msg.data)
+            yield msg.log_time, i, topic, schema, schemas.encode_json(msg.data)
     s = data.samples
     t = s.get("t")
     if t is None or len(t) == 0:
@@ -206,7 +205,7 @@ def _messages(data, start_ns: int, rate_hz: float) -> Iterator[Item]:
         n_last = int(ns[b - 1])
         msg = scene.pen(x[a:b], None if contact is None else contact[a:b], n_last, j, previous)
         previous = x[b - 1]
-        yield n_last, b - 1, scene.PEN, "foxglove.SceneUpdate", json_bytes(msg)
+        yield n_last, b - 1, scene.PEN, "foxglove.SceneUpdate", schemas.encode_json(msg)
 
 
 def _start_ns(data) -> int:

@@ -24,7 +24,6 @@ worker thread, never on the SDK's.
 
 from __future__ import annotations
 
-import json
 import queue
 import threading
 import time
@@ -177,7 +176,7 @@ class LiveServer:
                 self.latest_ns = max(self.latest_ns, int(max(log_ns)))
 
     def publish_json(self, topic: str, schema_name: str, message: Any, log_ns: int) -> None:
-        self.publish(topic, schema_name, json_bytes(message), log_ns)
+        self.publish(topic, schema_name, schemas.encode_json(message), log_ns)
 
     def begin_writing(self, ns: int) -> None:
         """A new writing starts: forget what was kept of the last one and clear the scenes
@@ -189,7 +188,7 @@ class LiveServer:
             for topic in _SCENE_TOPICS:
                 ch = self._channels.get(topic)
                 if ch is not None:
-                    ch.log(json_bytes(scene.update(delete_all_at=ns)), log_time=int(ns))
+                    ch.log(schemas.encode_json(scene.update(delete_all_at=ns)), log_time=int(ns))
                     self.sent[topic] = self.sent.get(topic, 0) + 1
 
     def new_session(self) -> None:
@@ -274,8 +273,3 @@ class LiveServer:
                 ch.close()
             self._worker.join(timeout=5)
 
-
-def json_bytes(message: Any) -> bytes:
-    """A JSON message as the recorder writes one (``record.writer``)."""
-    return json.dumps(message, ensure_ascii=False, allow_nan=False,
-                      separators=(",", ":")).encode()

@@ -22,10 +22,14 @@ Times inside TeachingBot messages are ``t``: seconds since the writing started (
 from __future__ import annotations
 
 import json
+import math
 from dataclasses import dataclass
 from functools import cache
 from pathlib import Path
 from typing import Any
+
+import numpy as np
+import orjson
 
 JSON_SCHEMA_DIALECT = "https://json-schema.org/draft/2020-12/schema"
 
@@ -317,6 +321,45 @@ SCHEMAS: dict[str, dict[str, Any]] = {
     for s in (WRITING, WAYPOINTS, STIFFNESS, _sample_json_schema(), SAFETY_EVENT, EVENT,
               QUESTIONNAIRE, COMPRESSED_IMAGE, LOG, SCENE_UPDATE)
 }
+
+
+_ORJSON_OPTIONS = orjson.OPT_SERIALIZE_NUMPY | orjson.OPT_NON_STR_KEYS
+
+
+def encode_json(message: Any) -> bytes:
+    """A JSON message as the recordings (and the live view) hold it: compact UTF-8, and a
+    non-finite number is refused (``ValueError``) — JSON has none, and a recording must not
+    turn one silently into something else.
+
+    orjson writes it (a whole session's JSON messages, ~20 MB of waypoints and scene lines, took
+    about a second with the standard library's encoder and a twentieth of that with orjson);
+    each number reads back as the same float64 (orjson writes the shortest decimal that does,
+    as Python's ``repr``, but ``1e-5`` where ``repr`` has ``1e-05``). orjson writes NaN and ±inf
+    as ``null``, so a message whose text holds a ``null`` is searched for a non-finite number;
+    what orjson does not encode (an integer beyond 64 bits, an unknown type) is left to the
+    standard library's encoder, which raises on what JSON cannot hold."""
+    try:
+        data = orjson.dumps(message, option=_ORJSON_OPTIONS)
+    except TypeError:  # orjson.JSONEncodeError included
+        return json.dumps(message, ensure_ascii=False, allow_nan=False,
+                          separators=(",", ":")).encode()
+    if b"null" in data and _non_finite(message):
+        raise ValueError("Out of range float values are not JSON compliant: a message holds "
+                         "NaN or an infinity")
+    return data
+
+
+def _non_finite(value: Any) -> bool:
+    """Whether a NaN or ±inf is anywhere in ``value`` (dicts, lists, tuples, NumPy arrays)."""
+    if isinstance(value, float | np.floating):
+        return not math.isfinite(value)
+    if isinstance(value, dict):
+        return any(_non_finite(v) for v in value.values())
+    if isinstance(value, list | tuple):
+        return any(_non_finite(v) for v in value)
+    if isinstance(value, np.ndarray):
+        return value.dtype.kind in "fc" and not bool(np.isfinite(value).all())
+    return False
 
 
 @cache

@@ -242,8 +242,7 @@ class WritingRecorder:
         cid = self._channel(topic, schema_name)
         ns = self._ns(t)
         self._check_order(topic, ns, ns)
-        data = json.dumps(message, ensure_ascii=False, allow_nan=False,
-                          separators=(",", ":")).encode()
+        data = schemas.encode_json(message)
         seq = self._sequence.get(topic, 0)
         self._writer.add_message(cid, ns, data, ns, seq)
         self._sequence[topic] = seq + 1

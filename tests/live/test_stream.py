@@ -12,9 +12,8 @@ from teachingbot_cli.control.controller import (
     run_guided_writing,
     run_transparent_writing,
 )
-from teachingbot_cli.live.server import json_bytes
 from teachingbot_cli.live.stream import ControlStream, decimation
-from teachingbot_cli.record import samples
+from teachingbot_cli.record import samples, schemas
 from teachingbot_cli.robot import evaluate as ev
 from teachingbot_cli.robot.mujoco_sim import MujocoRobot
 from tests.control.test_controller import PushingHand
@@ -37,7 +36,7 @@ class Published:
             self.publish(topic, schema, payload, ns)
 
     def publish_json(self, topic, schema, message, ns) -> None:
-        self.publish(topic, schema, json_bytes(message), ns)
+        self.publish(topic, schema, schemas.encode_json(message), ns)
 
     def topic(self, name):
         return [(p, ns) for t, _, p, ns in self.messages if t == name]

@@ -336,3 +336,32 @@ def test_schemas_reject_malformed_messages(full_writing, tmp_path):
     with WritingRecorder(tmp_path / "a.mcap", meta, validate=True) as rec:
         with pytest.raises(ValueError, match="breaks teachingbot.Event"):
             rec.event("Not A Kind", t=0.0)
+
+
+def test_json_messages_read_back_as_the_same_numbers_and_refuse_non_finite_ones():
+    """``encode_json`` (orjson) against the standard library's reader: every float64 comes back
+    bit for bit, whatever its size; a NaN or ±inf is refused wherever it sits, also beside a
+    ``None`` (which orjson's ``null`` for NaN would otherwise hide); what orjson cannot encode is
+    encoded by the standard library."""
+    import json
+
+    from teachingbot_cli.record.schemas import encode_json
+
+    rng = np.random.default_rng(5)
+    values = rng.normal(size=20_000) * 10.0 ** rng.integers(-300, 300, size=20_000)
+    values = np.concatenate([values, [0.0, -0.0, 5e-324, 1.7976931348623157e308, 1e-5, 1e16]])
+    message = {"t": 0.5, "trial": None, "points": values.tolist(), "arr": values[:50],
+               "scalar": np.float64(2.5), 3: "int key", "text": "木 null"}
+    back = json.loads(encode_json(message))
+    assert [v.hex() for v in back["points"]] == [v.hex() for v in values.tolist()]
+    assert [v.hex() for v in back["arr"]] == [v.hex() for v in values[:50].tolist()]
+    assert (back["trial"], back["scalar"], back["3"], back["text"]) == (None, 2.5, "int key",
+                                                                        "木 null")
+    for bad in (float("nan"), float("inf"), -np.inf, np.float64("nan"), np.array([0.0, np.nan])):
+        for where in ({"a": None, "b": [1.0, bad]}, {"a": [{"b": bad}], "c": None}, [bad]):
+            with pytest.raises(ValueError, match="Out of range float"):
+                encode_json(where)
+    big = {"n": 2 ** 70, "x": 1.5}  # beyond orjson's 64-bit integers: the standard library's
+    assert json.loads(encode_json(big)) == big
+    with pytest.raises(TypeError):
+        encode_json({"x": object()})
