@@ -26,8 +26,14 @@ def render(path: PenPath, page: Page, p: RenderParams,
     """The ``image_size²`` uint8 image of ``path`` (dark ink on white)."""
     size = page.image_size
     ss = p.supersample
-    line = np.full((size * ss, size * ss), 255, dtype=np.uint8)
+    n_canvas = size * ss
+    line = np.full((n_canvas, n_canvas), 255, dtype=np.uint8)
     scale = ss * (1 << _SHIFT)
+    radius = float(0.5 * p.pen_width_m / page.metres_per_pixel * ss)
+    # a canvas pixel farther than radius + ½ from every line pixel is not ink: each stroke's
+    # distances are needed only in its lines' box grown by that much (and a pixel to spare)
+    reach = int(np.ceil(radius + 0.5)) + 1
+    windows = []
     for stroke in path.strokes:
         uv = page.to_pixels(stroke[:, 1:3])
         # canvas pixel C covers u ∈ [C/ss, (C+1)/ss); OpenCV puts it at X = C, so X = u·ss − ½
@@ -36,12 +42,23 @@ def render(path: PenPath, page: Page, p: RenderParams,
             pts = np.repeat(pts, 2, axis=0)
         cv2.polylines(line, [pts.reshape(-1, 1, 2)], False, 0, 1, lineType=cv2.LINE_8,
                       shift=_SHIFT)
-    dist = cv2.distanceTransform(line, cv2.DIST_L2, cv2.DIST_MASK_PRECISE)
-    radius = float(0.5 * p.pen_width_m / page.metres_per_pixel * ss)
-    # clip(radius − d + ½, 0, 1) in float32, in place on the canvas-sized distances
-    cover = np.subtract(radius, dist, out=dist)
-    cover += 0.5
-    np.clip(cover, 0.0, 1.0, out=cover)
+        lo = (pts.min(axis=0) >> _SHIFT) - reach
+        hi = (pts.max(axis=0) >> _SHIFT) + 1 + reach
+        windows.append((slice(max(int(lo[1]), 0), max(min(int(hi[1]) + 1, n_canvas), 0)),
+                        slice(max(int(lo[0]), 0), max(min(int(hi[0]) + 1, n_canvas), 0))))
+    # coverage clip(radius − d + ½, 0, 1) in float32, d by the exact distance transform of
+    # each window (its own line pixels all lie in it, so within the reach d is the distance to
+    # the nearest line pixel of the whole canvas; the coverage falls with d, so where windows
+    # overlap the larger coverage is the one of the nearest line)
+    cover = np.zeros((n_canvas, n_canvas), dtype=np.float32)
+    for rows, cols in windows:
+        if rows.start >= rows.stop or cols.start >= cols.stop:
+            continue
+        dist = cv2.distanceTransform(line[rows, cols], cv2.DIST_L2, cv2.DIST_MASK_PRECISE)
+        part = np.subtract(radius, dist, out=dist)
+        part += 0.5
+        np.clip(part, 0.0, 1.0, out=part)
+        np.maximum(cover[rows, cols], part, out=cover[rows, cols])
     cover = cv2.resize(cover, (size, size), interpolation=cv2.INTER_AREA).astype(float)
     img = 255.0 - p.ink_darkness * cover
     if rng is not None and p.paper_noise_sd > 0:

@@ -127,30 +127,42 @@ def test_a_request_for_another_participant_is_refused(make_learner):
         make_learner("P0-1").write(request("P0-2", "木"))
 
 
-def test_rendered_coverage_is_the_clipped_distance_in_float32():
-    """The image is clip(w/2 − d + ½, 0, 1) of OpenCV's exact distance to the centre line, in
-    float32, area-averaged, darkened and noised (computed in place on the canvas: the same
-    numbers as the plain expression, bit for bit)."""
+def _whole_canvas_render(path, page, p, ss, noise_seed):
+    """The plain expression on the whole canvas: the oracle for ``render``."""
     import cv2
 
-    from teachingbot_cli.learner.config import RenderParams
-
-    page = Page(64, 0.2, (0.0, 0.0), (0.35, 0.35))
-    p = RenderParams(pen_width_m=0.007, ink_darkness=200, paper_noise_sd=2.0, supersample=3)
-    rng = np.random.default_rng(4)
-    path = PenPath(tuple(np.column_stack([np.linspace(0, 1, m),
-                                          np.cumsum(rng.normal(0, 0.02, (m, 2)), axis=0)])
-                         for m in (12, 1, 30)))
-    line = np.full((64 * 3, 64 * 3), 255, dtype=np.uint8)
+    size = page.image_size
+    line = np.full((size * ss, size * ss), 255, dtype=np.uint8)
     for st in path.strokes:
-        pts = np.round(page.to_pixels(st[:, 1:3]) * 48 - 8).astype(np.int32)
+        pts = np.round(page.to_pixels(st[:, 1:3]) * ss * 16 - 8).astype(np.int32)
         pts = np.repeat(pts, 2, axis=0) if len(pts) == 1 else pts
         cv2.polylines(line, [pts.reshape(-1, 1, 2)], False, 0, 1, lineType=cv2.LINE_8, shift=4)
     dist = cv2.distanceTransform(line, cv2.DIST_L2, cv2.DIST_MASK_PRECISE)
-    radius = 0.5 * p.pen_width_m / page.metres_per_pixel * 3
+    radius = 0.5 * p.pen_width_m / page.metres_per_pixel * ss
     cover = np.clip(radius - dist + 0.5, 0.0, 1.0)
     assert cover.dtype == np.float32
-    cover = cv2.resize(cover, (64, 64), interpolation=cv2.INTER_AREA).astype(float)
-    img = 255.0 - p.ink_darkness * cover + np.random.default_rng(9).normal(0.0, 2.0, (64, 64))
-    want = np.clip(np.round(img), 0, 255).astype(np.uint8)
+    cover = cv2.resize(cover, (size, size), interpolation=cv2.INTER_AREA).astype(float)
+    img = 255.0 - p.ink_darkness * cover
+    img = img + np.random.default_rng(noise_seed).normal(0.0, p.paper_noise_sd, (size, size))
+    return np.clip(np.round(img), 0, 255).astype(np.uint8)
+
+
+@pytest.mark.parametrize("seed, ss, width_m, spread", [
+    (4, 3, 0.007, 0.02), (5, 4, 0.002, 0.05), (6, 1, 0.012, 0.03), (7, 2, 0.004, 0.2)])
+def test_rendered_coverage_is_the_clipped_distance_in_float32(seed, ss, width_m, spread):
+    """The image is clip(w/2 − d + ½, 0, 1) of OpenCV's exact distance to the centre line, in
+    float32, area-averaged, darkened and noised: bit for bit the plain expression on the whole
+    canvas, although ``render`` takes the distances only around each stroke — also with strokes
+    that cross each other, dots, and strokes running off the box (the widest spread)."""
+    from teachingbot_cli.learner.config import RenderParams
+
+    page = Page(64, 0.2, (0.0, 0.0), (0.35, 0.35))
+    p = RenderParams(pen_width_m=width_m, ink_darkness=200, paper_noise_sd=2.0, supersample=ss)
+    rng = np.random.default_rng(seed)
+    path = PenPath(tuple(np.column_stack([np.linspace(0, 1, m),
+                                          rng.uniform(-0.05, 0.05, 2)
+                                          + np.cumsum(rng.normal(0, spread, (m, 2)), axis=0)])
+                         for m in (12, 1, 30, 7, 2)))
+    want = _whole_canvas_render(path, page, p, ss, 9)
+    assert (want < 255).any() and (want == 255).any()
     assert np.array_equal(render(path, page, p, np.random.default_rng(9)), want)
