@@ -24,8 +24,10 @@ its sampled peaks are within them (:func:`stroke_duration`). The writing then ta
 
 from __future__ import annotations
 
+from collections import OrderedDict
 from collections.abc import Sequence
 from dataclasses import dataclass
+from functools import lru_cache
 from typing import TYPE_CHECKING, Literal
 
 import numpy as np
@@ -235,12 +237,113 @@ class _Move:
         self.k0, self.dk = np.asarray(k0, float), np.asarray(k1, float) - np.asarray(k0, float)
         self.b0, self.db = np.asarray(b0, float), np.asarray(b1, float) - np.asarray(b0, float)
 
-    def sample(self, tau: np.ndarray, T: float):
-        s, ds, dds = (c[:, None] for c in minimum_jerk(tau))
+    def sample(self, tau: np.ndarray, T: float, profile=None):
+        """x, ẋ, ẍ, K, B at phases ``tau`` of a move lasting ``T``; ``profile`` is
+        s(τ), s′(τ), s″(τ) if already known (:func:`_ticks`)."""
+        s, ds, dds = (c[:, None] for c in (minimum_jerk(tau) if profile is None else profile))
         return (
             self.p0 + s * self.d, ds * self.d / T, dds * self.d / T**2,
             self.k0 + s * self.dk, self.b0 + s * self.db, None,
         )
+
+
+class _Path:
+    """What a stroke's waypoints alone decide: the kept waypoints, their chord-length phases u,
+    the spline P(u), the corner warp U(λ), and P and U evaluated on the phase grids asked so
+    far (:meth:`on`).
+
+    Equal waypoints give equal paths, so one is shared by every stroke built from the same
+    waypoints (:func:`_path`): the methods that guide along the reference write the same path in
+    every writing, and only the gains and the duration change."""
+
+    __slots__ = ("keep", "u", "length", "spline", "warp", "grids")
+
+    def __init__(self, points: np.ndarray, corner_length_m: float, smoothing_m: float):
+        from scipy.interpolate import CubicSpline
+
+        chord = np.linalg.norm(np.diff(points, axis=0), axis=1)
+        moved = chord > _TINY_M  # a repeated waypoint adds nothing to the path
+        self.keep = np.concatenate(([True], moved))
+        cum = np.concatenate(([0.0], np.cumsum(chord[moved])))
+        self.length = float(cum[-1])
+        self.u = cum / self.length if self.length > 0 else np.zeros(1)
+        kept = points[self.keep]
+        self.spline = CubicSpline(self.u, kept, axis=0) if len(self.u) > 1 else None
+        self.warp = None
+        if self.spline is not None and len(self.u) > 2 and corner_length_m > 0:
+            self.warp = corner_warp(self.spline, corner_length_m, smoothing_m, len(self.u))
+        for arr in (self.keep, self.u):
+            arr.setflags(write=False)
+        self.grids: list[_Grid] = []
+
+    def on(self, tau: np.ndarray) -> _Grid:
+        """s(τ), U and P′, P″, P‴ at the phases ``tau`` (of a path that is not a dot).
+
+        A grid already evaluated that starts with ``tau`` is reused (the builder samples a
+        stroke on the first n of the n + 1 ticks its duration search evaluated); every value
+        is pointwise, so a prefix of a longer grid's values is bit for bit what ``tau`` alone
+        would give."""
+        key = tau.tobytes()
+        for g in self.grids:
+            if len(g.tau) >= len(tau) and g.tau[: len(tau)].tobytes() == key:
+                return g if len(g.tau) == len(tau) else g.prefix(len(tau))
+        g = _Grid(tau, self.spline, self.warp)
+        self.grids.insert(0, g)
+        del self.grids[_GRIDS_KEPT:]
+        return g
+
+
+class _Grid:
+    """The T-free parts of the chain rule on one phase grid τ (see :meth:`_Stroke.peaks`):
+    s, s′, s″, s‴; u = U(s) and U′, U″, U‴ (with a warp); P′(u), P″(u), P‴(u). ``last`` keeps
+    the velocity and acceleration of the last duration T they were formed for."""
+
+    __slots__ = ("tau", "s", "ds", "dds", "ddds", "u", "w1", "w2", "w3", "p1", "p2", "p3", "last")
+
+    def __init__(self, tau, spline, warp, *, _parts=None):
+        if _parts is not None:
+            for name, value in zip(self.__slots__, _parts, strict=True):
+                setattr(self, name, value)
+            return
+        self.tau = tau.copy()
+        self.s, self.ds, self.dds = minimum_jerk(self.tau)
+        self.ddds = minimum_jerk_jerk(self.tau)
+        if warp is None:
+            self.u, self.w1, self.w2, self.w3 = self.s, None, None, None
+        else:
+            self.u = np.clip(warp(self.s), 0.0, 1.0)
+            self.w1, self.w2, self.w3 = warp(self.s, 1), warp(self.s, 2), warp(self.s, 3)
+        self.p1, self.p2, self.p3 = spline(self.u, 1), spline(self.u, 2), spline(self.u, 3)
+        self.last = None
+
+    def prefix(self, n: int) -> _Grid:
+        """The same values on the first ``n`` phases (views)."""
+        parts = [None if getattr(self, k) is None else getattr(self, k)[:n]
+                 for k in self.__slots__[:-1]]
+        last = None if self.last is None else (self.last[0], self.last[1][:n], self.last[2][:n])
+        return _Grid(None, None, None, _parts=(*parts, last))
+
+
+#: Phase grids kept per path: the duration search tries a few tick counts, the builder then
+#: samples the last one.
+_GRIDS_KEPT = 4
+#: Paths kept by :func:`_path` (a study's characters have a few dozen distinct strokes).
+_PATHS_KEPT = 512
+_PATHS: OrderedDict[tuple, _Path] = OrderedDict()
+
+
+def _path(points: np.ndarray, corner_length_m: float, smoothing_m: float) -> _Path:
+    """The :class:`_Path` of these waypoints and warp settings, built once while kept."""
+    key = (points.shape, points.dtype.str, points.tobytes(), float(corner_length_m),
+           float(smoothing_m))
+    path = _PATHS.get(key)
+    if path is None:
+        path = _PATHS[key] = _Path(points, corner_length_m, smoothing_m)
+        if len(_PATHS) > _PATHS_KEPT:
+            _PATHS.popitem(last=False)
+    else:
+        _PATHS.move_to_end(key)
+    return path
 
 
 class _Stroke:
@@ -250,41 +353,38 @@ class _Stroke:
 
     def __init__(self, points: np.ndarray, k: np.ndarray, b: np.ndarray, z: float,
                  corner_length_m: float = 0.0, smoothing_m: float = 0.0):
-        from scipy.interpolate import CubicSpline
-
-        chord = np.linalg.norm(np.diff(points, axis=0), axis=1)
-        keep = np.r_[True, chord > _TINY_M]  # a repeated waypoint adds nothing to the path
+        points = np.asarray(points)
+        self.path = _path(points, corner_length_m, smoothing_m)
+        keep = self.path.keep
         self.points, self.k, self.b, self.z = points[keep], k[keep], b[keep], z
-        cum = np.r_[0.0, np.cumsum(chord[chord > _TINY_M])]
-        self.length = float(cum[-1])
-        self.u = cum / self.length if self.length > 0 else np.zeros(1)
-        self.spline = CubicSpline(self.u, self.points, axis=0) if len(self.u) > 1 else None
-        self.warp = None
-        if self.spline is not None and len(self.u) > 2 and corner_length_m > 0:
-            self.warp = corner_warp(self.spline, corner_length_m, smoothing_m, len(self.u))
+        self.length, self.u = self.path.length, self.path.u
+        self.spline, self.warp = self.path.spline, self.path.warp
 
     def sample(self, tau: np.ndarray, T: float):
+        tau = np.asarray(tau, dtype=float)
         n = len(tau)
-        s, ds, dds = minimum_jerk(tau)
         x, v, a = np.zeros((n, 3)), np.zeros((n, 3)), np.zeros((n, 3))
         x[:, 2] = self.z
         if self.spline is None:  # a dot: hold the point
+            s, _, _ = minimum_jerk(tau)
             x[:, :2] = self.points[0]
             return x, v, a, np.tile(self.k[0], (n, 1)), np.tile(self.b[0], (n, 1)), s
-        lam_dot, lam_ddot = ds / T, dds / T**2
-        if self.warp is None:
-            u, u_dot, u_ddot = s, lam_dot, lam_ddot
-        else:  # u = U(λ): u̇ = U′λ̇, ü = U″λ̇² + U′λ̈
-            u = np.clip(self.warp(s), 0.0, 1.0)
-            d1, d2 = self.warp(s, 1), self.warp(s, 2)
-            u_dot, u_ddot = d1 * lam_dot, d2 * lam_dot**2 + d1 * lam_ddot
-        p1 = self.spline(u, 1)
+        g = self.path.on(tau)
+        u = g.u
+        if g.last is not None and g.last[0] == T:  # formed by peaks() for this T
+            v[:, :2], a[:, :2] = g.last[1], g.last[2]
+        else:
+            lam_dot, lam_ddot = g.ds / T, g.dds / T**2
+            if self.warp is None:
+                u_dot, u_ddot = lam_dot, lam_ddot
+            else:  # u = U(λ): u̇ = U′λ̇, ü = U″λ̇² + U′λ̈
+                u_dot, u_ddot = g.w1 * lam_dot, g.w2 * lam_dot**2 + g.w1 * lam_ddot
+            v[:, :2] = g.p1 * u_dot[:, None]
+            a[:, :2] = g.p2 * (u_dot**2)[:, None] + g.p1 * u_ddot[:, None]
         x[:, :2] = self.spline(u)
-        v[:, :2] = p1 * u_dot[:, None]
-        a[:, :2] = self.spline(u, 2) * (u_dot**2)[:, None] + p1 * u_ddot[:, None]
         k = np.stack([np.interp(u, self.u, self.k[:, p]) for p in range(3)], axis=1)
         b = np.stack([np.interp(u, self.u, self.b[:, p]) for p in range(3)], axis=1)
-        return x, v, a, k, b, u
+        return x, v, a, k, b, u.copy()
 
     def peaks(self, tau: np.ndarray, T: float) -> tuple[float, float, float]:
         """Largest |ẋ_d|, |ẍ_d| and |x⃛_d| at phases ``tau`` of a writing lasting ``T``.
@@ -295,20 +395,20 @@ class _Stroke:
         """
         if self.spline is None:
             return 0.0, 0.0, 0.0
-        s, ds, dds = minimum_jerk(tau)
-        l1, l2, l3 = ds / T, dds / T**2, minimum_jerk_jerk(tau) / T**3
+        g = self.path.on(np.asarray(tau, dtype=float))
+        l1, l2, l3 = g.ds / T, g.dds / T**2, g.ddds / T**3
         if self.warp is None:
-            u, u1, u2, u3 = s, l1, l2, l3
+            u1, u2, u3 = l1, l2, l3
         else:
-            u = np.clip(self.warp(s), 0.0, 1.0)
-            w1, w2, w3 = self.warp(s, 1), self.warp(s, 2), self.warp(s, 3)
+            w1, w2, w3 = g.w1, g.w2, g.w3
             u1 = w1 * l1
             u2 = w2 * l1**2 + w1 * l2
             u3 = w3 * l1**3 + 3.0 * w2 * l1 * l2 + w1 * l3
-        p1, p2, p3 = self.spline(u, 1), self.spline(u, 2), self.spline(u, 3)
+        p1, p2, p3 = g.p1, g.p2, g.p3
         v = p1 * u1[:, None]
         a = p2 * (u1**2)[:, None] + p1 * u2[:, None]
         j = p3 * (u1**3)[:, None] + 3.0 * p2 * (u1 * u2)[:, None] + p1 * u3[:, None]
+        g.last = (T, v, a)
         return tuple(float(np.linalg.norm(q, axis=1).max()) for q in (v, a, j))
 
 
@@ -380,7 +480,7 @@ def corner_warp(spline, corner_length_m: float, smoothing_m: float, n_waypoints:
     if smoothing_m > 0:  # grid steps are near-uniform in arc length (chord-length spline)
         kappa = gaussian_filter1d(kappa, smoothing_m / dsigma.mean(), mode="nearest")
     w = 1.0 + corner_length_m * kappa
-    lam = np.r_[0.0, np.cumsum((w[1:] + w[:-1]) / 2 * dsigma)]
+    lam = np.concatenate(([0.0], np.cumsum((w[1:] + w[:-1]) / 2 * dsigma)))
     lam /= lam[-1]
     warp = CubicSpline(lam, ug)
     if np.any(warp(np.linspace(0, 1, 4 * m + 1), 1) <= 0):
@@ -445,10 +545,10 @@ def build_reference(
 
     here = start
     for s, (pts, k, b) in enumerate(zip(strokes, gains.stiffness, gains.damping, strict=True)):
-        above = np.r_[pts[0], z_up]
-        down = np.r_[pts[0], z_down]
+        above = _at(pts[0], z_up)
+        down = _at(pts[0], z_down)
         if s == 0 and here[2] < z_up - _TINY_M:  # rise first: never drag the pen to the start
-            lifted = np.r_[here[:2], z_up]
+            lifted = _at(here[:2], z_up)
             move("approach", s, here, lifted, cfg.vertical_speed_m_s)
             here = lifted
         move("approach" if s == 0 else "travel", s, here, above, cfg.transfer_speed_m_s)
@@ -462,17 +562,17 @@ def build_reference(
         timing.append(stroke_duration(stroke, float(durations[s]), elapsed,
                                       cfg.sample_period_s, limits, s))
         plan.append(("stroke", s, timing[-1].duration_s, stroke))
-        end_down, end_up = np.r_[pts[-1], z_down], np.r_[pts[-1], z_up]
+        end_down, end_up = _at(pts[-1], z_down), _at(pts[-1], z_up)
         move("lift", s, end_down, end_up, cfg.vertical_speed_m_s, k[-1], k_t, b[-1], b_t)
         here = end_up
-    move("retreat", -1, here, np.r_[here[:2], cfg.retreat_height_m], cfg.vertical_speed_m_s)
+    move("retreat", -1, here, _at(here[:2], cfg.retreat_height_m), cfg.vertical_speed_m_s)
     return _sample(plan, cfg.sample_period_s, float(duration_s), tuple(timing))
 
 
 def _sample(plan, dt: float, requested_s: float | None = None,
             timing: tuple[StrokeTiming, ...] = ()) -> Reference:
     """Put the planned segments on one tick grid; boundaries by cumulative rounding."""
-    bounds = np.r_[0, np.round(np.cumsum([T for _, _, T, _ in plan]) / dt).astype(int)]
+    bounds = np.concatenate(([0], np.round(np.cumsum([T for _, _, T, _ in plan]) / dt).astype(int)))
     n = int(bounds[-1]) + 1
     x, v, a, k, b = (np.zeros((n, 3)) for _ in range(5))
     stroke = np.full(n, -1, dtype=np.int32)
@@ -483,9 +583,12 @@ def _sample(plan, dt: float, requested_s: float | None = None,
             continue
         last = i1 == n - 1
         ticks = i1 - i0 + (1 if last else 0)
-        tau = np.arange(ticks) / (i1 - i0)
+        tau, profile = _ticks(int(ticks), int(i1 - i0))
         sl = slice(i0, i0 + ticks)
-        x[sl], v[sl], a[sl], k[sl], b[sl], ph = seg.sample(tau, (i1 - i0) * dt)
+        if kind == "stroke":
+            x[sl], v[sl], a[sl], k[sl], b[sl], ph = seg.sample(tau, (i1 - i0) * dt)
+        else:
+            x[sl], v[sl], a[sl], k[sl], b[sl], ph = seg.sample(tau, (i1 - i0) * dt, profile)
         if kind == "stroke":
             # the end tick (first of the lift) is still on the paper at the stroke's end
             stroke[i0 : i1 + 1] = s
@@ -497,6 +600,22 @@ def _sample(plan, dt: float, requested_s: float | None = None,
         arr.setflags(write=False)
     return Reference(dt, x, v, k, b, stroke, a=a, phase=phase, segments=tuple(segments),
                      requested_s=requested_s, timing=timing)
+
+
+@lru_cache(maxsize=256)
+def _ticks(ticks: int, steps: int) -> tuple[np.ndarray, tuple[np.ndarray, ...]]:
+    """τ = k / ``steps`` for k < ``ticks``, and s(τ), s′(τ), s″(τ) there (read-only): a
+    writing's holds, lowerings and lifts mostly span the same tick counts."""
+    tau = np.arange(ticks) / steps
+    profile = minimum_jerk(tau)
+    for arr in (tau, *profile):
+        arr.setflags(write=False)
+    return tau, profile
+
+
+def _at(xy: np.ndarray, z: float) -> np.ndarray:
+    """The point (x, y, z) above or below the page point ``xy``."""
+    return np.concatenate((xy, (z,)))
 
 
 def _check_training(training: Waypoints) -> tuple[np.ndarray, ...]:
