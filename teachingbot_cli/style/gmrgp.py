@@ -71,17 +71,25 @@ JITTER_RETRIES = 6
 NOISE_CORR_JITTER = 1e-10
 
 
+def _plus_diagonal(a: np.ndarray, d: float) -> np.ndarray:
+    """``a + d·I`` without forming I: the same sums (a_ij + 0 off the diagonal, a_ii + d on
+    it), so the same bits."""
+    out = a + 0.0
+    out.flat[:: len(a) + 1] += d
+    return out
+
+
 def robust_cholesky(a: np.ndarray, jitter: float, always: bool = False) -> tuple[np.ndarray, float]:
     """Lower Cholesky factor of ``a`` (+ jitter·I), and the jitter actually added (m²).
 
     With ``always`` the jitter is added from the start; otherwise only if the plain factor
     fails. Each further failure multiplies the jitter by 10 (``JITTER_RETRIES`` times).
     """
-    eye = np.eye(len(a))
     added = jitter if always else 0.0
     for _ in range(JITTER_RETRIES + 1):
         try:
-            return cholesky(a + added * eye if added else a, lower=True, check_finite=False), added
+            return cholesky(_plus_diagonal(a, added) if added else a, lower=True,
+                            check_finite=False), added
         except LinAlgError:
             added = jitter if added == 0.0 else added * 10.0
     raise TBError(f"gp: covariance not positive definite even with jitter {added / 10:g} m²; "
@@ -152,14 +160,18 @@ def condition(
     """
     _finite("condition", prior=prior.mean, prior_cov=prior.cov, values=values, noise=noise)
     idx = _flat_index(points)
-    k_so = prior.cov[:, idx]
+    k_so = prior.cov[:, idx]  # (column-major: the products below are summed in that layout)
+    # every waypoint observed (the writings): K_oo is K_so itself, no second copy
+    every = len(idx) == len(prior.cov) and np.array_equal(idx, np.arange(len(idx)))
+    k_oo_prior = k_so if every else k_so[idx]
     n_mat = np.asarray(noise, dtype=float)
     if n_mat.ndim == 0:
-        n_mat = float(n_mat) * np.eye(len(idx))
+        k_oo = _plus_diagonal(k_oo_prior, float(n_mat))  # K + s·I
     elif n_mat.shape != (len(idx), len(idx)):
         raise DataError(f"gp: noise covariance has shape {n_mat.shape}, the {len(points)} "
                         f"observed waypoints need ({len(idx)}, {len(idx)})")
-    k_oo = k_so[idx] + n_mat
+    else:
+        k_oo = k_oo_prior + n_mat
     chol, _ = robust_cholesky(k_oo, jitter)
     resid = np.asarray(values, float).reshape(-1) - prior.mean.reshape(-1)[idx]
     mean = prior.mean.reshape(-1) + k_so @ cho_solve((chol, True), resid, check_finite=False)

@@ -144,12 +144,15 @@ def select_viapoints(
     candidates = candidates[(candidates > 0) & (candidates < n - 1)]
     # best score first; ties by curvature, then by phase
     order = candidates[np.lexsort((candidates, -kappa[candidates], -score[candidates]))]
-    for i in order:
+    phases = t.tolist()  # the same doubles: |t_i − t_c| and its minimum are exact either way
+    spacing = cfg.min_spacing - 1e-12
+    for i in order.tolist():
         if len(chosen) >= h:
             break
-        if not chosen or np.min(np.abs(t[i] - t[chosen])) >= cfg.min_spacing - 1e-12:
-            chosen.append(int(i))
-            kinds[int(i)] = "curvature"
+        ti = phases[i]
+        if not chosen or min(abs(ti - phases[c]) for c in chosen) >= spacing:
+            chosen.append(i)
+            kinds[i] = "curvature"
     if len(chosen) < h:
         if not any(k == "curvature" for k in kinds.values()):
             chosen = _even(n, h, cfg.include_endpoints)
