@@ -324,11 +324,12 @@ class _Grid:
         return _Grid(None, None, None, _parts=(*parts, last))
 
 
-#: Phase grids kept per path: the duration search tries a few tick counts, the builder then
-#: samples the last one.
-_GRIDS_KEPT = 4
-#: Paths kept by :func:`_path` (a study's characters have a few dozen distinct strokes).
-_PATHS_KEPT = 512
+#: Phase grids kept per path: the builder samples the last tick count the duration search
+#: tried (one grid of a long stroke holds ~0.5 MB).
+_GRIDS_KEPT = 1
+#: Paths kept by :func:`_path`, most recently used: a character's writings reuse its few
+#: reference strokes within its block of writings.
+_PATHS_KEPT = 64
 _PATHS: OrderedDict[tuple, _Path] = OrderedDict()
 
 
