@@ -24,6 +24,7 @@ its sampled peaks are within them (:func:`stroke_duration`). The writing then ta
 
 from __future__ import annotations
 
+import threading
 from collections import OrderedDict
 from collections.abc import Sequence
 from dataclasses import dataclass
@@ -284,13 +285,14 @@ class _Path:
         is pointwise, so a prefix of a longer grid's values is bit for bit what ``tau`` alone
         would give."""
         key = tau.tobytes()
-        for g in self.grids:
-            if len(g.tau) >= len(tau) and g.tau[: len(tau)].tobytes() == key:
-                return g if len(g.tau) == len(tau) else g.prefix(len(tau))
-        g = _Grid(tau, self.spline, self.warp)
-        self.grids.insert(0, g)
-        del self.grids[_GRIDS_KEPT:]
-        return g
+        with _KEPT_LOCK:
+            for g in self.grids:
+                if len(g.tau) >= len(tau) and g.tau[: len(tau)].tobytes() == key:
+                    return g if len(g.tau) == len(tau) else g.prefix(len(tau))
+            g = _Grid(tau, self.spline, self.warp)
+            self.grids.insert(0, g)
+            del self.grids[_GRIDS_KEPT:]
+            return g
 
 
 class _Grid:
@@ -331,20 +333,24 @@ _GRIDS_KEPT = 1
 #: reference strokes within its block of writings.
 _PATHS_KEPT = 64
 _PATHS: OrderedDict[tuple, _Path] = OrderedDict()
+#: What is kept is shared by every session of a process: a Dask worker may run two at once in
+#: threads, so the lookups and updates take turns.
+_KEPT_LOCK = threading.RLock()
 
 
 def _path(points: np.ndarray, corner_length_m: float, smoothing_m: float) -> _Path:
     """The :class:`_Path` of these waypoints and warp settings, built once while kept."""
     key = (points.shape, points.dtype.str, points.tobytes(), float(corner_length_m),
            float(smoothing_m))
-    path = _PATHS.get(key)
-    if path is None:
-        path = _PATHS[key] = _Path(points, corner_length_m, smoothing_m)
-        if len(_PATHS) > _PATHS_KEPT:
-            _PATHS.popitem(last=False)
-    else:
-        _PATHS.move_to_end(key)
-    return path
+    with _KEPT_LOCK:
+        path = _PATHS.get(key)
+        if path is None:
+            path = _PATHS[key] = _Path(points, corner_length_m, smoothing_m)
+            if len(_PATHS) > _PATHS_KEPT:
+                _PATHS.popitem(last=False)
+        else:
+            _PATHS.move_to_end(key)
+        return path
 
 
 class _Stroke:
