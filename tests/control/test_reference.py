@@ -18,13 +18,9 @@ R = 0.03  # radius of the half-circle stroke, m
 
 
 @pytest.fixture
-def traj(paper_protocol):
-    return paper_protocol.trajectory
-
-
-@pytest.fixture
 def imp(paper_protocol):
-    """Impedance with the printed damping law B = ½√K, which the hand-computed values use."""
+    """Impedance with the printed damping law B = ½√K, which the hand-computed values use (the
+    other reference tests take the protocol's own, tests/control/conftest.py)."""
     return paper_protocol.impedance.model_copy(update={"damping_law": "paper"})
 
 

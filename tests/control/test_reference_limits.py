@@ -24,16 +24,6 @@ START = (0.0, 0.05, 0.05)
 OFF = {"max_stroke_speed_m_s": 1e3, "max_stroke_accel_m_s2": 1e6, "max_stroke_jerk_m_s3": 1e9}
 
 
-@pytest.fixture
-def traj(paper_protocol):
-    return paper_protocol.trajectory
-
-
-@pytest.fixture
-def imp(paper_protocol):
-    return paper_protocol.impedance
-
-
 def limited(traj, **limits):
     """The protocol's trajectory with the given limits and the others switched off."""
     return traj.model_copy(update={**OFF, **limits})

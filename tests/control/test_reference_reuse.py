@@ -18,16 +18,6 @@ from tests.control.test_reference import two_strokes, varying_gains
 FIELDS = ("x", "v", "a", "stiffness", "damping", "stroke", "phase")
 
 
-@pytest.fixture
-def traj(paper_protocol):
-    return paper_protocol.trajectory
-
-
-@pytest.fixture
-def imp(paper_protocol):
-    return paper_protocol.impedance
-
-
 def _build(w, gains, traj, imp, duration_s):
     return ref.build_reference(w, gains, duration_s=duration_s, start_m=(0.0, 0.0, 0.05),
                                trajectory=traj, impedance=imp)
