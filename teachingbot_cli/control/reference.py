@@ -250,14 +250,14 @@ class _Move:
 
 class _Path:
     """What a stroke's waypoints alone decide: the kept waypoints, their chord-length phases u,
-    the spline P(u), the corner warp U(λ), and P and U evaluated on the phase grids asked so
-    far (:meth:`on`).
+    the spline P(u), the corner warp U(λ), and P and U evaluated on the last phase grid asked
+    for (:meth:`on`).
 
     Equal waypoints give equal paths, so one is shared by every stroke built from the same
     waypoints (:func:`_path`): the methods that guide along the reference write the same path in
     every writing, and only the gains and the duration change."""
 
-    __slots__ = ("keep", "u", "length", "spline", "warp", "grids")
+    __slots__ = ("keep", "u", "length", "spline", "warp", "grid")
 
     def __init__(self, points: np.ndarray, corner_length_m: float, smoothing_m: float):
         from scipy.interpolate import CubicSpline
@@ -275,24 +275,22 @@ class _Path:
             self.warp = corner_warp(self.spline, corner_length_m, smoothing_m, len(self.u))
         for arr in (self.keep, self.u):
             arr.setflags(write=False)
-        self.grids: list[_Grid] = []
+        self.grid: _Grid | None = None
 
     def on(self, tau: np.ndarray) -> _Grid:
         """s(τ), U and P′, P″, P‴ at the phases ``tau`` (of a path that is not a dot).
 
-        A grid already evaluated that starts with ``tau`` is reused (the builder samples a
-        stroke on the first n of the n + 1 ticks its duration search evaluated); every value
-        is pointwise, so a prefix of a longer grid's values is bit for bit what ``tau`` alone
-        would give."""
-        key = tau.tobytes()
+        The last grid is kept (one of a long stroke holds ~0.5 MB) and reused if it starts with
+        ``tau``: the builder samples a stroke on the first n of the n + 1 ticks its duration
+        search evaluated last; every value is pointwise, so a prefix of a longer grid's values
+        is bit for bit what ``tau`` alone would give."""
         with _KEPT_LOCK:
-            for g in self.grids:
-                if len(g.tau) >= len(tau) and g.tau[: len(tau)].tobytes() == key:
-                    return g if len(g.tau) == len(tau) else g.prefix(len(tau))
-            g = _Grid(tau, self.spline, self.warp)
-            self.grids.insert(0, g)
-            del self.grids[_GRIDS_KEPT:]
-            return g
+            g = self.grid
+            if g is not None and len(g.tau) >= len(tau) \
+                    and g.tau[: len(tau)].tobytes() == tau.tobytes():
+                return g if len(g.tau) == len(tau) else g.prefix(len(tau))
+            self.grid = _Grid(tau, self.spline, self.warp)
+            return self.grid
 
 
 class _Grid:
@@ -302,11 +300,7 @@ class _Grid:
 
     __slots__ = ("tau", "s", "ds", "dds", "ddds", "u", "w1", "w2", "w3", "p1", "p2", "p3", "last")
 
-    def __init__(self, tau, spline, warp, *, _parts=None):
-        if _parts is not None:
-            for name, value in zip(self.__slots__, _parts, strict=True):
-                setattr(self, name, value)
-            return
+    def __init__(self, tau, spline, warp):
         self.tau = tau.copy()
         self.s, self.ds, self.dds = minimum_jerk(self.tau)
         self.ddds = minimum_jerk_jerk(self.tau)
@@ -320,15 +314,15 @@ class _Grid:
 
     def prefix(self, n: int) -> _Grid:
         """The same values on the first ``n`` phases (views)."""
-        parts = [None if getattr(self, k) is None else getattr(self, k)[:n]
-                 for k in self.__slots__[:-1]]
-        last = None if self.last is None else (self.last[0], self.last[1][:n], self.last[2][:n])
-        return _Grid(None, None, None, _parts=(*parts, last))
+        part = _Grid.__new__(_Grid)
+        for k in self.__slots__[:-1]:
+            value = getattr(self, k)
+            setattr(part, k, None if value is None else value[:n])
+        part.last = (None if self.last is None
+                     else (self.last[0], self.last[1][:n], self.last[2][:n]))
+        return part
 
 
-#: Phase grids kept per path: the builder samples the last tick count the duration search
-#: tried (one grid of a long stroke holds ~0.5 MB).
-_GRIDS_KEPT = 1
 #: Paths kept by :func:`_path`, most recently used: a character's writings reuse its few
 #: reference strokes within its block of writings.
 _PATHS_KEPT = 64
