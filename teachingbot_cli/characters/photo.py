@@ -639,7 +639,7 @@ def _rotated(a: np.ndarray, k: int) -> np.ndarray:
         return a
     code = (cv2.ROTATE_90_CLOCKWISE, cv2.ROTATE_180, cv2.ROTATE_90_COUNTERCLOCKWISE)[k - 1]
     if a.dtype == bool:
-        return cv2.rotate(np.ascontiguousarray(a).view(np.uint8), code).view(bool)
+        return cv2.rotate(_as_u8(a), code).view(bool)
     return cv2.rotate(a, code)
 
 
