@@ -18,7 +18,10 @@ $(STAMP): pyproject.toml
 	$(BIN)/python -m pip install --quiet -e '.[dev]'
 	touch $(STAMP)
 
+## setup also byte-compiles the package: pip does so for the dependencies, an editable install
+## does not, and with PYTHONDONTWRITEBYTECODE set every `tb` call would compile it anew
 setup: $(STAMP)
+	@$(BIN)/python -m compileall -q teachingbot_cli
 
 $(DATA): $(STAMP)
 	$(BIN)/tb data fetch

@@ -168,7 +168,23 @@ def cli_wall(repeats: int = 5) -> dict:
             out[f"{name}_wall_s_median"] = round(float(np.median(walls)), 3)
             out[f"{name}_cpu_s_median"] = round(float(np.median(cpus)), 3)
     out["photo_megapixels"] = round(case.image.shape[0] * case.image.shape[1] / 1e6, 2)
+    out["package_byte_compiled"] = _byte_compiled()
     return out
+
+
+def _byte_compiled() -> bool:
+    """Whether every module of the package has its up-to-date bytecode on disk (``make setup``
+    writes it): without, each call compiles the package's modules anew (about 0.15 s)."""
+    import importlib.util
+    from pathlib import Path
+
+    import teachingbot_cli
+
+    for src in Path(teachingbot_cli.__file__).parent.rglob("*.py"):
+        pyc = Path(importlib.util.cache_from_source(str(src)))
+        if not pyc.is_file() or pyc.stat().st_mtime < src.stat().st_mtime:
+            return False
+    return True
 
 
 def run(quick: bool) -> dict:
