@@ -98,6 +98,19 @@ IMPLAUSIBLE_DO = ("check that --char names the character written and that the pi
 def image_header(path: str | os.PathLike[str]) -> tuple[str, int, int] | None:
     """(format, width, height) from an image file's header alone (Pillow reads no pixels when
     it opens a file), or None when no image format is recognised."""
+    header = _header(path)
+    return None if header is None else header[:3]
+
+
+EXIF_ORIENTATION = 0x0112
+_EXIF_FORMATS = ("JPEG", "MPO", "WEBP")
+"""Formats whose EXIF Orientation is read with the header and applied here: OpenCV decodes
+them as stored. A TIFF's Orientation OpenCV's decoder applies itself; a PNG may keep its EXIF
+after the pixels, and no camera writes one."""
+
+
+def _header(path: str | os.PathLike[str]) -> tuple[str, int, int, int] | None:
+    """:func:`image_header` and the EXIF Orientation (1–8; 1 when absent or invalid)."""
     from PIL import Image, UnidentifiedImageError
 
     saved = Image.MAX_IMAGE_PIXELS
@@ -106,7 +119,17 @@ def image_header(path: str | os.PathLike[str]) -> tuple[str, int, int] | None:
         with warnings.catch_warnings():
             warnings.simplefilter("ignore")
             with Image.open(path) as im:
-                return str(im.format), int(im.size[0]), int(im.size[1])
+                fmt = str(im.format)
+                orientation = 1
+                if fmt in _EXIF_FORMATS:
+                    try:
+                        value = im.getexif().get(EXIF_ORIENTATION, 1)
+                    except (struct.error, ValueError, SyntaxError, TypeError, KeyError,
+                            IndexError, EOFError, OSError):
+                        value = 1  # a damaged EXIF block: the pixels as stored
+                    if isinstance(value, int) and 1 <= value <= 8:
+                        orientation = value
+                return fmt, int(im.size[0]), int(im.size[1]), orientation
     except (UnidentifiedImageError, SyntaxError, ValueError, struct.error, EOFError):
         return None
     except OSError as e:
@@ -117,9 +140,34 @@ def image_header(path: str | os.PathLike[str]) -> tuple[str, int, int] | None:
         Image.MAX_IMAGE_PIXELS = saved
 
 
+def upright(image: np.ndarray, orientation: int) -> np.ndarray:
+    """The picture as its EXIF ``orientation`` says it is to be seen (a phone held upright
+    often stores the sensor's pixels sideways and records the turn in this tag instead of
+    turning them): mirrored and/or turned, channels untouched; 1 (or anything outside 2–8)
+    leaves it as stored."""
+    if orientation == 2:
+        out = image[:, ::-1]
+    elif orientation == 3:
+        out = image[::-1, ::-1]
+    elif orientation == 4:
+        out = image[::-1]
+    elif orientation == 5:
+        out = image.swapaxes(0, 1)
+    elif orientation == 6:
+        out = np.rot90(image, -1)
+    elif orientation == 7:
+        out = image.swapaxes(0, 1)[::-1, ::-1]
+    elif orientation == 8:
+        out = np.rot90(image, 1)
+    else:
+        return image
+    return np.ascontiguousarray(out)
+
+
 def read_image(path: str | os.PathLike[str], *, max_pixels: int = MAX_IMAGE_PIXELS,
                max_bytes: int = MAX_IMAGE_BYTES) -> np.ndarray:
-    """Read an image file as it is stored (bit depth, channels, alpha kept).
+    """Read an image file (bit depth, channels, alpha kept), turned upright as its EXIF
+    Orientation says (:func:`upright`; what any picture viewer shows).
 
     The file's size and the picture's size (from its header) are checked before anything is
     decoded. Missing, empty, too large, unreadable, corrupt and non-image files raise a
@@ -138,7 +186,7 @@ def read_image(path: str | os.PathLike[str], *, max_pixels: int = MAX_IMAGE_PIXE
             raise DataError(f"{p}: the file has {size / 1e6:.0f} MB, more than the "
                             f"{max_bytes / 1e6:.0f} MB an image may have: save it compressed "
                             "(PNG or JPEG) or scaled down")
-        header = image_header(p) if size else None
+        header = _header(p) if size else None
     except OSError as e:
         raise DataError(f"{p}: cannot be read ({e.strerror})") from None
     if size == 0:
@@ -147,7 +195,7 @@ def read_image(path: str | os.PathLike[str], *, max_pixels: int = MAX_IMAGE_PIXE
         kind = "a corrupt or truncated image" if p.lower().endswith(IMAGE_SUFFIXES) \
             else "not an image file"
         raise DataError(f"{p}: {kind}: cannot be decoded (expected PNG, JPEG, TIFF, BMP, …)")
-    fmt, width, height = header
+    fmt, width, height, orientation = header
     if width * height > max_pixels:
         raise DataError(f"{p}: the {fmt} declares {width} × {height} pixels "
                         f"({width * height / 1e6:.0f} megapixels), more than the "
@@ -170,7 +218,7 @@ def read_image(path: str | os.PathLike[str], *, max_pixels: int = MAX_IMAGE_PIXE
         kind = "a corrupt or truncated image" if p.lower().endswith(IMAGE_SUFFIXES) \
             else "not an image file"
         raise DataError(f"{p}: {kind}: cannot be decoded (expected PNG, JPEG, TIFF, BMP, …)")
-    return image
+    return upright(image, orientation)
 
 
 def to_grey(image: np.ndarray) -> np.ndarray:
