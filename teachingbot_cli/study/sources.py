@@ -13,8 +13,9 @@
   it is sharp, and its label names the writing asked for — otherwise the operator is told why
   and the picture is retaken.
 
-Either way the image is read as stored (``characters.segment.read_image``) and returned
-unprocessed: the study extracts the waypoints exactly as it does for a simulated trial. An
+Either way the image is read as a picture viewer shows it (``characters.segment.read_image``: as
+stored, turned upright as its EXIF Orientation says) and returned unprocessed: the study
+extracts the waypoints exactly as it does for a simulated trial. An
 image that cannot be read (corrupt, truncated, not an image) is reported and asked for again,
 at most ``[capture] max_retries`` times, before the session stops on it. The
 pen path recorded by the robot in transparent mode is the third source
