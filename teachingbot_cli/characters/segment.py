@@ -59,7 +59,14 @@ from teachingbot_cli.errors import DataError
 
 Frame = Literal["box", "ink"]
 Status = Literal["found", "doubtful", "missing"]
-IMAGE_SUFFIXES = (".png", ".jpg", ".jpeg", ".bmp", ".tif", ".tiff", ".webp", ".pgm", ".ppm")
+IMAGE_SUFFIXES = (".png", ".jpg", ".jpeg", ".bmp", ".tif", ".tiff", ".webp", ".avif", ".pgm",
+                  ".ppm")
+UNREADABLE_PHOTO_SUFFIXES = (".heic", ".heif")
+"""Photos a camera writes that cannot be decoded here (an iPhone's default HEIC): a watched
+folder reports them instead of waiting past them."""
+_HEIF_BRANDS = (b"heic", b"heix", b"hevc", b"hevx", b"heim", b"heis", b"mif1", b"msf1")
+HEIC_DO = ("a HEIC/HEIF photo (an iPhone's default format), which cannot be decoded here: send "
+           "or export it as JPEG (on the iPhone: Settings > Camera > Formats > Most Compatible)")
 MAX_IMAGE_PIXELS = 200_000_000
 """Largest picture decoded (pixels, from the file's header): a 200 MP phone photo or an A4
 page scanned at 1200 dpi (140 MP) fit; decoding it takes about 1 GB. A file declaring more is
@@ -164,6 +171,16 @@ def upright(image: np.ndarray, orientation: int) -> np.ndarray:
     return np.ascontiguousarray(out)
 
 
+def _is_heif(path: str) -> bool:
+    """An ISO media file whose major brand is HEIF's (``ftyp`` box first, as cameras write)."""
+    try:
+        with open(path, "rb") as f:
+            head = f.read(12)
+    except OSError:
+        return False
+    return head[4:8] == b"ftyp" and head[8:12] in _HEIF_BRANDS
+
+
 def read_image(path: str | os.PathLike[str], *, max_pixels: int = MAX_IMAGE_PIXELS,
                max_bytes: int = MAX_IMAGE_BYTES) -> np.ndarray:
     """Read an image file (bit depth, channels, alpha kept), turned upright as its EXIF
@@ -192,6 +209,8 @@ def read_image(path: str | os.PathLike[str], *, max_pixels: int = MAX_IMAGE_PIXE
     if size == 0:
         raise DataError(f"{p}: the file is empty, expected an image (PNG, JPEG, TIFF, …)")
     if header is None:
+        if _is_heif(p):
+            raise DataError(f"{p}: {HEIC_DO}")
         kind = "a corrupt or truncated image" if p.lower().endswith(IMAGE_SUFFIXES) \
             else "not an image file"
         raise DataError(f"{p}: {kind}: cannot be decoded (expected PNG, JPEG, TIFF, BMP, …)")

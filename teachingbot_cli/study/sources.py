@@ -30,10 +30,14 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-from teachingbot_cli.characters.segment import IMAGE_SUFFIXES, read_image
+from teachingbot_cli.characters.segment import IMAGE_SUFFIXES, UNREADABLE_PHOTO_SUFFIXES, read_image
 from teachingbot_cli.errors import DataError, TBError
 from teachingbot_cli.study.capture import CapturedWriting, WritingRequest
 from teachingbot_cli.study.config import CaptureConfig
+
+_WATCHED = IMAGE_SUFFIXES + UNREADABLE_PHOTO_SUFFIXES
+"""What a watched folder looks at: an iPhone's HEIC is reported as unreadable (and asked for
+again as JPEG) rather than waited past."""
 
 
 class PromptedImages:
@@ -92,7 +96,7 @@ class WatchedFolder:
 
     def _images(self) -> list[Path]:
         return sorted((p for p in self.folder.iterdir()
-                       if p.is_file() and p.suffix.lower() in IMAGE_SUFFIXES),
+                       if p.is_file() and p.suffix.lower() in _WATCHED),
                       key=lambda p: (p.stat().st_mtime, p.name))
 
     def _stable(self, p: Path) -> bool:

@@ -99,3 +99,27 @@ def test_a_sideways_stored_photo_is_read_as_the_upright_one(tmp_path, tb):
         out[name] = doc
     assert out["sensor"] == out["upright"]
     assert out["upright"]["status"] != "no_ink"
+
+
+def test_a_heic_photo_is_named_with_what_to_do(tmp_path):
+    from tests.study.test_capture_sources import _heic_header
+
+    path = tmp_path / "IMG_0001.HEIC"
+    path.write_bytes(_heic_header())
+    with pytest.raises(segment.DataError) as e:
+        segment.read_image(path)
+    msg = str(e.value)
+    assert msg.startswith(str(path)) and "HEIC" in msg and "JPEG" in msg and "\n" not in msg
+
+
+def test_an_avif_photo_reads(tmp_path):
+    import cv2
+
+    grey = np.full((24, 40, 3), 180, np.uint8)
+    ok, buf = cv2.imencode(".avif", grey)
+    assert ok
+    path = tmp_path / "photo.avif"
+    path.write_bytes(buf.tobytes())
+    assert path.suffix in segment.IMAGE_SUFFIXES
+    got = segment.read_image(path)
+    assert got.shape[:2] == (24, 40) and abs(int(got.mean()) - 180) <= 3

@@ -109,6 +109,24 @@ def test_an_unreadable_scan_is_reported_and_asked_for_again(tmp_path, quick_prot
     assert src.snapshot()["seen"] == ["scan1.png", "scan2.png"]
 
 
+def _heic_header() -> bytes:
+    """The first box of an iPhone photo (``ftyp``, major brand ``heic``), then some bytes."""
+    ftyp = b"ftypheic" + b"\x00\x00\x00\x00" + b"mif1heic"
+    return (8 + len(ftyp)).to_bytes(4, "big") + ftyp + bytes(64)
+
+
+def test_an_iphone_heic_in_the_folder_is_reported_not_waited_past(tmp_path, quick_protocol):
+    told: list[str] = []
+    heic = tmp_path / "IMG_0001.HEIC"
+    src = _folder_source(tmp_path, quick_protocol.capture,
+                         [lambda: heic.write_bytes(_heic_header()),
+                          lambda: _png(tmp_path / "IMG_0001.png")], told)
+    got = src.write(REQUEST)
+    assert got.notes["image_file"] == str(tmp_path / "IMG_0001.png")
+    said = [m for m in told if str(heic) in m]
+    assert said and "HEIC" in said[0] and "JPEG" in said[0] and "again" in said[0], told
+
+
 def test_too_many_unreadable_scans_stop_with_their_names(tmp_path, quick_protocol):
     capture = quick_protocol.capture
     drops = [lambda i=i: (tmp_path / f"scan{i}.png").write_bytes(b"not an image")
