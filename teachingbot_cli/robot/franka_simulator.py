@@ -113,7 +113,10 @@ class SimServer:
                  log: Path | None = None):
         self.python = sim_python(cache)
         self.model = fr3_model(cache)
+        self._chosen = host is None  # a free address found here can be taken meanwhile
         self.host = host or free_address()
+        self._log = log
+        self._cache = cache
         self.log = log or (cache or cache_dir()) / f"franka-sim-{self.host}.log"
         self.proc: subprocess.Popen | None = None
 
@@ -121,7 +124,27 @@ class SimServer:
     def pid(self) -> int | None:
         return self.proc.pid if self.proc is not None else None
 
-    def start(self, timeout_s: float = 90.0) -> SimServer:
+    def start(self, timeout_s: float = 90.0, attempts: int = 4) -> SimServer:
+        """Start the server and wait until it takes connections. An address chosen here that
+        another process bound between the choice and the server's own bind is given up for
+        the next free one (up to ``attempts`` in all)."""
+        attempt = 1
+        while True:
+            try:
+                return self._start(timeout_s)
+            except SimUnavailable:
+                if not (self._chosen and attempt < attempts and self._address_taken()):
+                    raise
+            attempt += 1
+            self.host = free_address(first=int(self.host.rsplit(".", 1)[1]) + 1)
+            self.log = self._log or (self._cache or cache_dir()) / f"franka-sim-{self.host}.log"
+
+    def _address_taken(self) -> bool:
+        with contextlib.suppress(OSError):
+            return "Address already in use" in self.log.read_text(errors="replace")
+        return False
+
+    def _start(self, timeout_s: float) -> SimServer:
         env = {**os.environ, "FR3_MJCF": str(self.model), "PYTHONUNBUFFERED": "1",
                "OMP_NUM_THREADS": "1"}
         with open(self.log, "w") as out:
