@@ -147,6 +147,16 @@ def _header(path: str | os.PathLike[str]) -> tuple[str, int, int, int] | None:
         Image.MAX_IMAGE_PIXELS = saved
 
 
+def exif_orientation(path: str | os.PathLike[str]) -> int:
+    """The EXIF Orientation :func:`read_image` applies to ``path`` (1: none, the pixels as
+    stored; a TIFF's own orientation, applied by OpenCV's decoder, is not counted)."""
+    try:
+        header = _header(path)
+    except OSError:
+        return 1
+    return 1 if header is None else header[3]
+
+
 def upright(image: np.ndarray, orientation: int) -> np.ndarray:
     """The picture as its EXIF ``orientation`` says it is to be seen (a phone held upright
     often stores the sensor's pixels sideways and records the turn in this tag instead of

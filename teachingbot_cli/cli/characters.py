@@ -189,7 +189,10 @@ def register(root: typer.Typer) -> None:
             figure.parent.mkdir(parents=True, exist_ok=True)
             photo_figure(picture, ref, writing, figure)
         if as_json:
-            print_json({"image": str(image), **writing.as_dict()})
+            from teachingbot_cli.characters.segment import exif_orientation
+
+            print_json({"image": str(image), "exif_orientation": exif_orientation(image),
+                        **writing.as_dict()})
         else:
             from rich.table import Table
 

@@ -97,6 +97,7 @@ def test_a_sideways_stored_photo_is_read_as_the_upright_one(tmp_path, tb):
         doc = json.loads(r.stdout)
         doc.pop("image")
         out[name] = doc
+    assert (out["upright"].pop("exif_orientation"), out["sensor"].pop("exif_orientation")) == (1, 6)
     assert out["sensor"] == out["upright"]
     assert out["upright"]["status"] != "no_ink"
 
