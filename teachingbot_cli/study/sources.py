@@ -95,8 +95,12 @@ class WatchedFolder:
         self._seen: set[str] = {p.name for p in self._images()}
 
     def _images(self) -> list[Path]:
+        """The folder's image files, oldest first. Hidden files are not looked at: copying a
+        photo from a Mac to a network share or a USB stick writes a ``._IMG_0001.jpg`` beside
+        it (AppleDouble metadata, not an image), which would otherwise use up the retries."""
         return sorted((p for p in self.folder.iterdir()
-                       if p.is_file() and p.suffix.lower() in _WATCHED),
+                       if not p.name.startswith(".") and p.is_file()
+                       and p.suffix.lower() in _WATCHED),
                       key=lambda p: (p.stat().st_mtime, p.name))
 
     def _stable(self, p: Path) -> bool:

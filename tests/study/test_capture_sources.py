@@ -127,6 +127,20 @@ def test_an_iphone_heic_in_the_folder_is_reported_not_waited_past(tmp_path, quic
     assert said and "HEIC" in said[0] and "JPEG" in said[0] and "again" in said[0], told
 
 
+def test_a_macs_appledouble_companion_is_not_taken_for_a_scan(tmp_path, quick_protocol):
+    """Copied from a Mac to a share or a stick, IMG_0001.png arrives with ._IMG_0001.png (its
+    metadata, not an image): that one is not read, reported or counted as a retry."""
+    told: list[str] = []
+    companion = tmp_path / "._IMG_0001.png"
+    src = _folder_source(tmp_path, quick_protocol.capture,
+                         [lambda: companion.write_bytes(b"\x00\x05\x16\x07" + bytes(60)),
+                          lambda: _png(tmp_path / "IMG_0001.png")], told)
+    got = src.write(REQUEST)
+    assert got.notes["image_file"] == str(tmp_path / "IMG_0001.png")
+    assert not any("._IMG" in m for m in told), told
+    assert src.snapshot()["seen"] == ["IMG_0001.png"]
+
+
 def test_too_many_unreadable_scans_stop_with_their_names(tmp_path, quick_protocol):
     capture = quick_protocol.capture
     drops = [lambda i=i: (tmp_path / f"scan{i}.png").write_bytes(b"not an image")
