@@ -93,6 +93,10 @@ class WatchedFolder:
         self.sleep = sleep
         self.announce = announce or (lambda _msg: None)
         self._seen: set[str] = {p.name for p in self._images()}
+        # images that could not be read, by name: (size, mtime_ns) as they were then. The
+        # operator is asked to put the image in again, and may well copy it under the same
+        # name; a file changed since is looked at anew.
+        self._unreadable: dict[str, tuple[int, int]] = {}
 
     def _images(self) -> list[Path]:
         """The folder's image files, oldest first. Hidden files are not looked at: copying a
@@ -102,6 +106,24 @@ class WatchedFolder:
                        if not p.name.startswith(".") and p.is_file()
                        and p.suffix.lower() in _WATCHED),
                       key=lambda p: (p.stat().st_mtime, p.name))
+
+    @staticmethod
+    def _identity(p: Path) -> tuple[int, int]:
+        st = p.stat()
+        return st.st_size, st.st_mtime_ns
+
+    def _new(self) -> list[Path]:
+        """Images not seen yet, and unreadable ones written anew since."""
+        out = []
+        for p in self._images():
+            if p.name in self._seen:
+                was = self._unreadable.get(p.name)
+                if was is None or was == self._identity(p):
+                    continue
+                self._seen.discard(p.name)
+                del self._unreadable[p.name]
+            out.append(p)
+        return out
 
     def _stable(self, p: Path) -> bool:
         """A file still being written changes size between two looks."""
@@ -114,12 +136,15 @@ class WatchedFolder:
         t0 = waiting_since = self.clock()
         unreadable = _Unreadable(self.capture.max_retries, request)
         while True:
-            new = [p for p in self._images() if p.name not in self._seen]
+            new = self._new()
             if self.matcher is not None and new:
                 n_bad = len(unreadable.paths)
+                before = {p.name: self._identity(p) for p in new}
                 picked = self.matcher.pick(request, new, self._stable, self._seen, self.announce,
                                            unreadable)
                 if len(unreadable.paths) > n_bad:
+                    for bad in unreadable.paths[n_bad:]:
+                        self._unreadable[bad.name] = before[bad.name]
                     waiting_since = self.clock()
                 if picked is not None:
                     path, image, notes = picked
@@ -131,9 +156,11 @@ class WatchedFolder:
             elif new and self._stable(new[0]):
                 path = new[0]
                 self._seen.add(path.name)
+                ident = self._identity(path)
                 try:
                     image = read_image(path)
                 except DataError as e:
+                    self._unreadable[path.name] = ident
                     unreadable.add(path, e)
                     self.announce(f"{e} — put the image of {request.key} into {self.folder} "
                                   "again")
@@ -150,10 +177,14 @@ class WatchedFolder:
             self.sleep(self.capture.folder_poll_s)
 
     def snapshot(self) -> dict[str, Any]:
-        return {"seen": sorted(self._seen)}
+        return {"seen": sorted(self._seen),
+                "unreadable": {n: list(v) for n, v in sorted(self._unreadable.items())}}
 
     def restore(self, snapshot: dict[str, Any]) -> None:
         self._seen |= set(snapshot.get("seen", []))
+        for name, ident in dict(snapshot.get("unreadable") or {}).items():
+            if isinstance(ident, list | tuple) and len(ident) == 2:
+                self._unreadable[str(name)] = (int(ident[0]), int(ident[1]))
 
 
 class _Unreadable:

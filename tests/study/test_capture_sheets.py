@@ -187,3 +187,25 @@ def test_unreadable_images_in_a_labelled_folder_count_against_max_retries(tmp_pa
     with pytest.raises(TBError) as e:
         src.write(_request("十/pretest/2"))
     assert "bad0.png" in str(e.value) and "max_retries" in str(e.value)
+
+
+def test_a_labelled_sheet_put_in_again_under_the_same_name_is_read(tmp_path, quick_protocol,
+                                                                   frames):
+    """The first copy of c.jpg was cut short; the operator copies it again under its name."""
+    (tmp_path / "c.jpg").write_bytes(b"\xff\xd8\xff\xe0 cut short")
+    said: list[str] = []
+    calls = {"n": 0, "t": 0.0}
+
+    def sleep(s):  # a clock of its own: waiting past the image fails at once, not in minutes
+        calls["n"] += 1
+        calls["t"] += s
+        if calls["n"] == 3:  # after the cut copy was found unreadable
+            _drop(tmp_path, "c.jpg", frames["right"])
+
+    src = WatchedFolder(tmp_path, quick_protocol.capture, lambda c: 2, sleep=sleep,
+                        clock=lambda: calls["t"], announce=said.append,
+                        matcher=LabelMatcher("P1-1", BOX_MM))
+    src._seen.clear()
+    got = src.write(_request("十/pretest/1"))
+    assert got.notes["image_file"].endswith("c.jpg") and got.notes["matched_by"] == "label"
+    assert sum("c.jpg" in m and "again" in m for m in said) == 1, said

@@ -127,6 +127,40 @@ def test_an_iphone_heic_in_the_folder_is_reported_not_waited_past(tmp_path, quic
     assert said and "HEIC" in said[0] and "JPEG" in said[0] and "again" in said[0], told
 
 
+def test_an_unreadable_image_put_in_again_under_its_name_is_read(tmp_path, quick_protocol):
+    """Asked to put the image in again, the operator copies it once more under the same name
+    (the first copy was cut short): the file, changed since, is read, not waited past."""
+    told: list[str] = []
+    scan = tmp_path / "scan1.png"
+    src = _folder_source(tmp_path, quick_protocol.capture,
+                         [lambda: scan.write_bytes(b"\x89PNG\r\n\x1a\nbroken"),
+                          lambda: None, lambda: _png(scan)], told)
+    got = src.write(REQUEST)
+    assert got.notes["image_file"] == str(scan)
+    assert sum(str(scan) in m and "again" in m for m in told) == 1, told
+    assert src.snapshot() == {"seen": ["scan1.png"], "unreadable": {}}
+
+
+def test_an_unreadable_image_left_as_it_was_is_not_read_again(tmp_path, quick_protocol):
+    """... while the same unreadable file, untouched, is not counted twice, also after a
+    resume (the session's manifest keeps what was unreadable)."""
+    capture = quick_protocol.capture
+    scan = tmp_path / "scan1.png"
+    scan.write_bytes(b"\x89PNG\r\n\x1a\nbroken")
+    told: list[str] = []
+    src = _folder_source(tmp_path, capture, [lambda: None, lambda: None,
+                                             lambda: _png(tmp_path / "scan2.png")], told)
+    src._seen.discard("scan1.png")  # as if it had arrived after the start
+    got = src.write(REQUEST)
+    assert got.notes["image_file"] == str(tmp_path / "scan2.png")
+    assert sum(str(scan) in m for m in told) == 1, told
+    snap = src.snapshot()
+    assert snap["unreadable"] == {"scan1.png": [scan.stat().st_size, scan.stat().st_mtime_ns]}
+    resumed = _folder_source(tmp_path, capture, [], [])
+    resumed.restore(json.loads(json.dumps(snap)))  # through the manifest
+    assert resumed._new() == []
+
+
 def test_a_macs_appledouble_companion_is_not_taken_for_a_scan(tmp_path, quick_protocol):
     """Copied from a Mac to a share or a stick, IMG_0001.png arrives with ._IMG_0001.png (its
     metadata, not an image): that one is not read, reported or counted as a retry."""
