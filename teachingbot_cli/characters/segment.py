@@ -61,10 +61,12 @@ Frame = Literal["box", "ink"]
 Status = Literal["found", "doubtful", "missing"]
 IMAGE_SUFFIXES = (".png", ".jpg", ".jpeg", ".bmp", ".tif", ".tiff", ".webp", ".avif", ".pgm",
                   ".ppm")
-UNREADABLE_PHOTO_SUFFIXES = (".heic", ".heif")
-"""Photos a camera writes that cannot be decoded here (an iPhone's default HEIC): a watched
-folder reports them instead of waiting past them."""
+UNREADABLE_PHOTO_SUFFIXES = (".heic", ".heif", ".pdf")
+"""What a camera or scanner may write that cannot be decoded here (an iPhone's default HEIC,
+a scanner's default PDF): a watched folder reports them instead of waiting past them."""
 _HEIF_BRANDS = (b"heic", b"heix", b"hevc", b"hevx", b"heim", b"heis", b"mif1", b"msf1")
+PDF_DO = ("a PDF (many scanners' default), not an image: set the scanner to save PNG or JPEG, "
+          "or export the page as an image")
 HEIC_DO = ("a HEIC/HEIF photo (an iPhone's default format), which cannot be decoded here: send "
            "or export it as JPEG (on the iPhone: Settings > Camera > Formats > Most Compatible)")
 MAX_IMAGE_PIXELS = 200_000_000
@@ -181,14 +183,20 @@ def upright(image: np.ndarray, orientation: int) -> np.ndarray:
     return np.ascontiguousarray(out)
 
 
-def _is_heif(path: str) -> bool:
-    """An ISO media file whose major brand is HEIF's (``ftyp`` box first, as cameras write)."""
+def _unreadable_kind(path: str) -> str | None:
+    """What to tell about a file of a kind a camera or scanner writes that cannot be decoded
+    here, from its first bytes: a HEIF photo (an ISO media file with a HEIF major brand, the
+    ``ftyp`` box first as cameras write it) or a PDF; None for anything else."""
     try:
         with open(path, "rb") as f:
-            head = f.read(12)
+            head = f.read(1024)
     except OSError:
-        return False
-    return head[4:8] == b"ftyp" and head[8:12] in _HEIF_BRANDS
+        return None
+    if head[4:8] == b"ftyp" and head[8:12] in _HEIF_BRANDS:
+        return HEIC_DO
+    if b"%PDF-" in head:  # the header may follow a few bytes of junk
+        return PDF_DO
+    return None
 
 
 def read_image(path: str | os.PathLike[str], *, max_pixels: int = MAX_IMAGE_PIXELS,
@@ -219,8 +227,9 @@ def read_image(path: str | os.PathLike[str], *, max_pixels: int = MAX_IMAGE_PIXE
     if size == 0:
         raise DataError(f"{p}: the file is empty, expected an image (PNG, JPEG, TIFF, …)")
     if header is None:
-        if _is_heif(p):
-            raise DataError(f"{p}: {HEIC_DO}")
+        what = _unreadable_kind(p)
+        if what is not None:
+            raise DataError(f"{p}: {what}")
         kind = "a corrupt or truncated image" if p.lower().endswith(IMAGE_SUFFIXES) \
             else "not an image file"
         raise DataError(f"{p}: {kind}: cannot be decoded (expected PNG, JPEG, TIFF, BMP, …)")

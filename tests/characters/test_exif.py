@@ -124,3 +124,12 @@ def test_an_avif_photo_reads(tmp_path):
     assert path.suffix in segment.IMAGE_SUFFIXES
     got = segment.read_image(path)
     assert got.shape[:2] == (24, 40) and abs(int(got.mean()) - 180) <= 3
+
+
+def test_a_scanners_pdf_is_named_with_what_to_do(tmp_path):
+    path = tmp_path / "scan0001.pdf"
+    path.write_bytes(b"%PDF-1.7\n%\xe2\xe3\xcf\xd3\n1 0 obj\n<< /Type /Catalog >>\nendobj\n")
+    with pytest.raises(segment.DataError) as e:
+        segment.read_image(path)
+    msg = str(e.value)
+    assert msg.startswith(str(path)) and "PDF" in msg and "PNG or JPEG" in msg and "\n" not in msg

@@ -127,6 +127,18 @@ def test_an_iphone_heic_in_the_folder_is_reported_not_waited_past(tmp_path, quic
     assert said and "HEIC" in said[0] and "JPEG" in said[0] and "again" in said[0], told
 
 
+def test_a_scanners_pdf_in_the_folder_is_reported_not_waited_past(tmp_path, quick_protocol):
+    told: list[str] = []
+    pdf = tmp_path / "scan0001.pdf"
+    src = _folder_source(tmp_path, quick_protocol.capture,
+                         [lambda: pdf.write_bytes(b"%PDF-1.4\n1 0 obj\n<<>>\nendobj\n"),
+                          lambda: _png(tmp_path / "scan0001.png")], told)
+    got = src.write(REQUEST)
+    assert got.notes["image_file"] == str(tmp_path / "scan0001.png")
+    said = [m for m in told if str(pdf) in m]
+    assert said and "PDF" in said[0] and "PNG or JPEG" in said[0] and "again" in said[0], told
+
+
 def test_an_unreadable_image_put_in_again_under_its_name_is_read(tmp_path, quick_protocol):
     """Asked to put the image in again, the operator copies it once more under the same name
     (the first copy was cut short): the file, changed since, is read, not waited past."""
