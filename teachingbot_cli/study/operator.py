@@ -79,6 +79,28 @@ class ScriptedOperator:
         return self._answers
 
 
+def typed_path(text: str) -> Path:
+    """The file a path typed, pasted or dropped onto the terminal names: a file manager's drop
+    may come quoted (``'/data/My scans/a.jpg' ``), with backslash-escaped spaces
+    (``/data/My\\ scans/a.jpg``, macOS) or as a ``file://`` URI with %-escapes; ``~`` is the
+    home folder. The text as typed wins when it names a file."""
+    import shlex
+    from urllib.parse import unquote, urlparse
+
+    raw = text.strip()
+    candidates = [raw.strip("'\"")]
+    if raw.startswith("file://"):
+        candidates.insert(0, unquote(urlparse(raw).path))
+    try:
+        words = shlex.split(raw)
+    except ValueError:  # an unbalanced quote
+        words = []
+    if len(words) == 1:
+        candidates.append(words[0])
+    paths = [Path(c).expanduser() for c in candidates if c]
+    return next((p for p in paths if p.is_file()), paths[0] if paths else Path(raw))
+
+
 class ConsoleOperator:
     """Prompts on the terminal (rich). Enter continues; p pauses; s skips; a aborts.
 
@@ -140,7 +162,7 @@ class ConsoleOperator:
         while True:
             text = self._ask(Prompt, f"image of writing {escape(request.key)} (file path)",
                              request.key)
-            p = Path(text.strip().strip("'\"")).expanduser()
+            p = typed_path(text)
             if p.is_file():
                 return p
             self.console.print(f"[red]no such file:[/] {escape(str(p))}")

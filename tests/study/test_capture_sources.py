@@ -241,3 +241,36 @@ def test_a_writing_killed_twice_keeps_both_unfinished_files(tmp_path, tiny_proto
     start(True)
     kept = sorted(p.read_bytes() for p in folder.glob("*.partial*"))
     assert kept == [b"first kill", b"second kill"], list(folder.iterdir())
+
+
+@pytest.mark.parametrize("typed", [
+    "{p}", "  {p}  ", "'{p}' ", '"{p}"', "{escaped} ", "file://{uri}", "file://{uri}\n",
+])
+def test_a_path_dropped_onto_the_terminal_is_read_as_the_file(tmp_path, typed):
+    """Paths as file managers drop them: quoted, backslash-escaped (macOS), or a file:// URI."""
+    from urllib.parse import quote
+
+    from teachingbot_cli.study.operator import typed_path
+
+    folder = tmp_path / "My scans (day 1)"
+    folder.mkdir()
+    image = _png(folder / "IMG 0001.png")
+    escaped = str(image).replace(" ", "\\ ").replace("(", "\\(").replace(")", "\\)")
+    text = typed.format(p=image, escaped=escaped, uri=quote(str(image)))
+    assert typed_path(text) == image
+
+
+def test_a_path_that_names_no_file_is_said_as_typed(tmp_path):
+    from teachingbot_cli.study.operator import typed_path
+
+    assert typed_path(f"  '{tmp_path}/missing.png' ") == tmp_path / "missing.png"
+    assert typed_path("~/x-missing.png").is_absolute()
+    assert typed_path("a 'b") == Path("a 'b")  # an unbalanced quote: as typed
+
+
+def test_the_console_asks_until_a_dropped_path_names_a_file(monkeypatch, tmp_path):
+    image = _png(tmp_path / "IMG 0001.png")
+    escaped = str(image).replace(" ", "\\ ")
+    op, out = _console(monkeypatch, f"{tmp_path}/nope.png\n{escaped} \n")
+    assert op.image_for(REQUEST) == image
+    assert "no such file" in out.getvalue() and "nope.png" in out.getvalue()
