@@ -123,7 +123,8 @@ def human_parts(participant, protocol, kind: str, robot: str | None, operator=No
                       "or --capture robot-path")
     tell = getattr(op, "tell", None)
     if kind == "prompt":
-        source = PromptedImages(op, protocol.capture, n_strokes, announce=tell)
+        source = PromptedImages(op, protocol.capture, n_strokes, announce=tell,
+                                matcher=_label_matcher(participant, protocol))
     elif kind.startswith("folder"):
         _, _, folder = kind.partition(":")
         if not folder:

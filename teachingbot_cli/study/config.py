@@ -107,9 +107,10 @@ class CaptureConfig(Section):
         gt=0, description="writing duration assumed per stroke when no pen path times it, s"
     )
     match_labels: bool = Field(
-        True, description="watched folder and camera: take the image whose sheet label names "
-        "the writing asked for (images of other writings wait for theirs; another "
-        "participant's sheet is refused); unlabelled images are taken in arrival order")
+        True, description="watched folder, camera and prompt: take the image whose sheet label "
+        "names the writing asked for (images of other writings wait for theirs, or are asked "
+        "for again at the prompt; another participant's sheet is refused); unlabelled images "
+        "are taken in arrival order, or as the operator gives them")
     camera_min_sharpness: float = Field(
         0.4, gt=0, description="camera: retake when the sheet's sharpness (99.5th percentile "
         "of |Laplacian| over the grey range of the upright box) is below this")

@@ -45,28 +45,44 @@ class PromptedImages:
 
     def __init__(self, operator, capture: CaptureConfig, n_strokes: Callable[[str], int],
                  clock: Callable[[], float] = time.monotonic,
-                 announce: Callable[[str], None] | None = None):
+                 announce: Callable[[str], None] | None = None,
+                 matcher: LabelMatcher | None = None):
         self.operator = operator
         self.capture = capture
         self.n_strokes = n_strokes
         self.clock = clock
         self.announce = announce or (lambda _msg: None)
+        self.matcher = matcher
 
     def write(self, request: WritingRequest) -> CapturedWriting:
+        """The image the operator names; with a ``matcher`` (``[capture] match_labels``) a
+        labelled sheet of another writing or participant is refused and asked for again (a
+        file name mistyped by one digit is an easy mistake and would go unnoticed)."""
         timing = getattr(self.operator, "time_writing", None)
         duration = timing(request) if callable(timing) else None
         unreadable = _Unreadable(self.capture.max_retries, request)
+        notes: dict[str, Any] = {}
         while True:
             path = self.operator.image_for(request)
             try:
                 image = read_image(path)
-                break
             except DataError as e:
                 unreadable.add(path, e)
                 self.announce(f"{e} — give the image of {request.key} again")
+                continue
+            if self.matcher is None:
+                break
+            verdict, said = self.matcher.verdict(request, Path(path), image)
+            if verdict == "label":
+                notes = said
+                break
+            if verdict == "unlabelled":
+                notes = {"label": None, "matched_by": "the operator (no sheet label)"}
+                break
+            self.announce(f"{said} — give the image of {request.key}")
         if duration is None:
             duration = self.capture.duration_per_stroke_s * self.n_strokes(request.char)
-        return CapturedWriting(image, None, float(duration), {"image_file": str(path)})
+        return CapturedWriting(image, None, float(duration), {"image_file": str(path), **notes})
 
     def snapshot(self) -> dict[str, Any]:
         return {}
@@ -233,16 +249,33 @@ class LabelMatcher:
             self._cache[key] = reader(image, self.box_mm)
         return self._cache[key]
 
+    def verdict(self, request: WritingRequest, path: Path, image) -> tuple[str, Any]:
+        """What the image's label says for ``request``: ("label", notes) when it names this
+        writing, ("unlabelled", notes) when no label reads, else ("other participant", why)
+        or ("other writing", why)."""
+        from teachingbot_cli.characters.sheet import base_key
+
+        labels = self.labels_of(path, image)
+        mine = [lab for lab in labels if lab.participant == self.participant]
+        if labels and not mine:
+            return "other participant", (
+                f"{path.name}: refused: the sheet of participant {labels[0].participant} "
+                f"({labels[0].key}), not of {self.participant}")
+        hit = [lab for lab in mine if lab.base_key == base_key(request.key)]
+        if hit:
+            return "label", {"label": hit[0].encode(), "matched_by": "label"}
+        if mine:
+            return "other writing", f"{path.name} shows writing {mine[0].key}, not {request.key}"
+        return "unlabelled", {"label": None, "matched_by": "no sheet label"}
+
     def pick(self, request: WritingRequest, paths: list[Path], stable: Callable[[Path], bool],
              seen: set[str], announce: Callable[[str], None],
              unreadable: _Unreadable | None = None):
         """(path, image, notes) of the image for ``request``, or None to keep waiting. An
         unreadable image is set aside and counted in ``unreadable`` (``[capture]
         max_retries``)."""
-        from teachingbot_cli.characters.sheet import base_key
         from teachingbot_cli.errors import DataError
 
-        wanted = base_key(request.key)
         unlabelled = None
         for p in paths:
             if not stable(p):
@@ -255,20 +288,16 @@ class LabelMatcher:
                     unreadable.add(p, e)
                 announce(f"{e} — put the image of {request.key} in again")
                 continue
-            labels = self.labels_of(p, image)
-            mine = [lab for lab in labels if lab.participant == self.participant]
-            if labels and not mine:
+            verdict, said = self.verdict(request, p, image)
+            if verdict == "other participant":
                 seen.add(p.name)
-                announce(f"{p.name}: refused: the sheet of participant {labels[0].participant} "
-                         f"({labels[0].key}), not of {self.participant}")
+                announce(said)
                 continue
-            hit = [lab for lab in mine if lab.base_key == wanted]
-            if hit:
+            if verdict == "label":
                 seen.add(p.name)
-                return p, image, {"label": hit[0].encode(), "matched_by": "label"}
-            if mine:
-                announce(f"{p.name} shows writing {mine[0].key}, not {request.key}: kept for "
-                         "its own turn")
+                return p, image, said
+            if verdict == "other writing":
+                announce(f"{said}: kept for its own turn")
                 continue
             if unlabelled is None:
                 unlabelled = (p, image)

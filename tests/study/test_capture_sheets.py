@@ -209,3 +209,45 @@ def test_a_labelled_sheet_put_in_again_under_the_same_name_is_read(tmp_path, qui
     got = src.write(_request("十/pretest/1"))
     assert got.notes["image_file"].endswith("c.jpg") and got.notes["matched_by"] == "label"
     assert sum("c.jpg" in m and "again" in m for m in said) == 1, said
+
+
+def test_a_prompted_image_of_another_writing_or_person_is_refused_and_asked_again(
+        tmp_path, quick_protocol, frames):
+    """The operator types IMG_0013 for IMG_0012: the label says so, and the right one is asked
+    for; an unlabelled image is taken as the operator's choice."""
+    from teachingbot_cli.study.operator import ScriptedOperator
+    from teachingbot_cli.study.sources import PromptedImages
+
+    for name in ("right", "other writing", "other person"):
+        _drop(tmp_path, f"{name}.jpg", frames[name])
+    op = ScriptedOperator(images=[tmp_path / "other writing.jpg", tmp_path / "other person.jpg",
+                                  tmp_path / "right.jpg"])
+    said: list[str] = []
+    src = PromptedImages(op, quick_protocol.capture, lambda c: 2, announce=said.append,
+                         matcher=LabelMatcher("P1-1", BOX_MM))
+    got = src.write(_request("十/pretest/1"))
+    assert got.notes["image_file"].endswith("right.jpg") and got.notes["matched_by"] == "label"
+    assert any("shows writing 十/pretest/2, not 十/pretest/1" in m for m in said), said
+    assert any("refused" in m and "P2-2" in m for m in said), said
+    img = np.full((600, 500), 235, np.uint8)
+    cv2.line(img, (100, 300), (400, 300), 20, 12)
+    _drop(tmp_path, "plain.jpg", img)
+    src.operator = ScriptedOperator(images=[tmp_path / "plain.jpg"])
+    got = src.write(_request("一/pretest/1"))
+    assert got.notes["label"] is None and "operator" in got.notes["matched_by"]
+
+
+def test_a_person_prompted_for_images_gets_label_matching(quick_protocol):
+    from teachingbot_cli.simulation import human_parts
+    from teachingbot_cli.study.participants import Participant
+    from teachingbot_cli.study.sources import PromptedImages
+
+    parts = human_parts(Participant(id="P7-1", kind="human", level=0), quick_protocol,
+                        "prompt", "sim")
+    assert isinstance(parts.source, PromptedImages)
+    assert quick_protocol.capture.match_labels
+    assert isinstance(parts.source.matcher, LabelMatcher)
+    off = quick_protocol.model_copy(update={"capture": quick_protocol.capture.model_copy(
+        update={"match_labels": False})})
+    assert human_parts(Participant(id="P7-1", kind="human", level=0), off, "prompt",
+                       "sim").source.matcher is None
