@@ -349,9 +349,11 @@ def write_sheets(pages: Sequence[SheetPage], path: str | os.PathLike[str],
         for a, b in items["grid"]:
             ax.plot([a[0], b[0]], [a[1], b[1]], color=tuple(c / 255 for c in GRID_BGR[::-1]),
                     lw=0.3 * pt_per_mm, ls=(0, (3 / 0.3, 3 / 0.3)), solid_capstyle="butt")
+        # patches are added as artists: the limits are fixed above, and add_patch would walk
+        # every segment of the cells' path to update the data limits (two thirds of the time)
         for ox, oy, b in items["borders"]:
-            ax.add_patch(Rectangle((ox, oy), b, b, fill=False, ec=(BORDER_GREY,) * 3,
-                                   lw=BORDER_MM * pt_per_mm))
+            ax.add_artist(Rectangle((ox, oy), b, b, fill=False, ec=(BORDER_GREY,) * 3,
+                                    lw=BORDER_MM * pt_per_mm))
         if items["rects"]:  # every black cell in one compound path: one object per page
             r = np.asarray(items["rects"], float)
             x0, y0, x1, y1 = r[:, 0], r[:, 1], r[:, 0] + r[:, 2], r[:, 1] + r[:, 3]
@@ -359,8 +361,8 @@ def write_sheets(pages: Sequence[SheetPage], path: str | os.PathLike[str],
                               np.c_[x0, y0]], axis=1).reshape(-1, 2)
             codes = np.tile([MplPath.MOVETO] + [MplPath.LINETO] * 3 + [MplPath.CLOSEPOLY],
                             len(r))
-            ax.add_patch(PathPatch(MplPath(verts, codes), fc="black", ec="none", lw=0,
-                                   antialiased=False))
+            ax.add_artist(PathPatch(MplPath(verts, codes), fc="black", ec="none", lw=0,
+                                    antialiased=False))
         for x, y, text, size_mm in items["texts"]:
             ax.text(x, y, text, ha="center", va="center", fontsize=size_mm * pt_per_mm,
                     color="0.25", family="DejaVu Sans")
