@@ -209,6 +209,12 @@ def atomic_write_text(path: str | os.PathLike[str], text: str) -> None:
     """Write a file so that readers see either the old or the new content, never half. The
     file keeps its mode, or a new one gets the mode any new file gets (not the owner-only
     mode of the temporary file it is written as)."""
+    atomic_write_bytes(path, text.encode("utf-8"))
+
+
+def atomic_write_bytes(path: str | os.PathLike[str], data: bytes) -> None:
+    """:func:`atomic_write_text` of bytes (UTF-8 text made as bytes is not decoded and encoded
+    again)."""
     from teachingbot_cli.errors import naming_path
 
     p = Path(path)
@@ -221,8 +227,8 @@ def atomic_write_text(path: str | os.PathLike[str], text: str) -> None:
         fd, tmp = tempfile.mkstemp(dir=p.parent, prefix=f".{p.name}.", suffix=".tmp")
         try:
             os.fchmod(fd, mode)
-            with os.fdopen(fd, "w", encoding="utf-8") as f:
-                f.write(text)
+            with os.fdopen(fd, "wb") as f:
+                f.write(data)
                 f.flush()
                 os.fsync(f.fileno())
             os.replace(tmp, p)

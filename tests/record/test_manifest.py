@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import re
 import subprocess
 import sys
 import textwrap
@@ -128,14 +129,40 @@ def test_an_exception_mid_write_leaves_the_old_manifest(tmp_path, monkeypatch):
     assert [p.name for p in tmp_path.iterdir()] == ["manifest.json"]  # temp file removed
 
 
+def test_manifest_text_is_what_pydantic_writes_read_back(tmp_path):
+    """The manifest's own layout (a line per field and per writing) holds what pydantic's
+    indented JSON holds: the same document once read, numbers bit for bit, NaN and ±inf as
+    null, an integer beyond 64 bits kept; an entry's line is made once and is not part of it."""
+    m = new()
+    snapshot = {"x": [0.1, 1e-5, -2.5e300, 5e-324, float("nan"), float("inf")], "n": 2 ** 70,
+                "字": {"k": [[1, 2], [3, 4]]}}
+    for i, key in enumerate(["一/pretest/0", "一/pretest/1", "木/pretest/0"]):
+        p = record(tmp_path, i, key)
+        summary = {"m1": 0.1 * i, **({"bad": float("nan")} if i == 2 else {})}
+        mf.commit_writing(tmp_path, m, key, p, "completed", summary, source_snapshot=snapshot)
+    m.add_operator_event("skip", key="木/pretest/1", reason="tired", data={"v": 1e-7})
+    m.save(tmp_path)
+    text = (tmp_path / "manifest.json").read_text(encoding="utf-8")
+    assert json.loads(text) == json.loads(m.model_dump_json(indent=1))
+    assert len(text.splitlines()) == len(type(m).model_fields) + 2 + len(m.writings) + 1
+    back = mf.load_manifest(tmp_path)
+    assert back == mf.SessionManifest.model_validate_json(m.model_dump_json(indent=1))
+    assert back.to_json() == text
+    assert back.source_snapshot["n"] == 2 ** 70 and back.source_snapshot["x"][4] is None
+    assert [w.json_line for w in back.writings] == [w.json_line for w in m.writings]
+    assert back.writings[0] == m.writings[0] and back.writings[2].summary["bad"] is None
+    with pytest.raises(ValueError):  # frozen: its line cannot go stale
+        m.writings[0].status = "skipped"
+
+
 @pytest.mark.parametrize("damage, needle", [
     (lambda t: t[: len(t) // 2], "not valid JSON"),
     (lambda t: "", "not valid JSON"),
     (lambda t: "[1, 2]", "expected a JSON object"),
     (lambda t: t.replace('"teachingbot-session/1"', '"other/9"'), "is not 'teachingbot-session/1'"),
-    (lambda t: t.replace('"kind": "simulated"', '"kind": "robot"'), "participant.kind"),
-    (lambda t: t.replace('"digest": "0123456789ab"', '"digest": ""'), "protocol.digest"),
-    (lambda t: t.replace('"characters": [', '"characters": ["王", '), "no method for"),
+    (lambda t: re.sub(r'"kind":\s*"simulated"', '"kind": "robot"', t), "participant.kind"),
+    (lambda t: re.sub(r'"digest":\s*"0123456789ab"', '"digest": ""', t), "protocol.digest"),
+    (lambda t: re.sub(r'"characters":\s*\[', '"characters": ["王", ', t), "no method for"),
     (lambda t: t.replace('"created"', '"created_by": 1, "created"'), "created_by: unknown key"),
 ])
 def test_damaged_manifest_is_a_one_line_error(tmp_path, damage, needle):
