@@ -205,6 +205,49 @@ def test_compiled_and_numpy_loops_differ_by_rounding_only(cases, monkeypatch):
         assert np.abs(a - register.shift_stroke(*c)).max() <= ROUNDING_PX
 
 
+def _point_sets(rng, case):
+    """Two point sets of the kinds the grid search must get right: spread or clustered, on
+    integer pixels (many equal distances), with repeated targets, at scales from a pixel to
+    thousands, one point far out or not finite."""
+    n1, n2 = int(rng.integers(1, 80)), int(rng.integers(1, 80))
+    scale = [0.7, 6.0, 120.0, 5e3][case % 4]
+    p, q = rng.normal(size=(n1, 2)) * scale, rng.normal(size=(n2, 2)) * scale + scale / 3
+    if case % 3 == 0:
+        p, q = np.round(p), np.round(q)
+    if case % 5 == 0:
+        q = np.concatenate([q, q[::2]])
+    if case % 17 == 0:
+        p[0, 0] = 3e9
+    if case % 19 == 0:
+        q[-1, 1] = np.nan
+    return np.ascontiguousarray(p), np.ascontiguousarray(q)
+
+
+def test_the_grid_search_finds_the_pairs_of_the_exhaustive_pass():
+    """The compiled loops search nearest neighbours in a grid; their pairs and squared
+    distances must be those of one pass over all pairs, bit for bit (ties: lowest index)."""
+    import numba
+
+    if numba.config.DISABLE_JIT:
+        pytest.skip("numba's JIT is disabled (NUMBA_DISABLE_JIT): no compiled loops to compare")
+    from teachingbot_cli.characters import icp_kernel as k
+
+    rng = np.random.default_rng(7)
+    for case in range(400):
+        p, q = _point_sets(rng, case)
+        got = [np.empty(len(p)), np.empty(len(p), np.int64), np.empty(len(q)),
+               np.empty(len(q), np.int64)]
+        want = [a.copy() for a in got]
+        k._nearest_both(p, q, *got, k._grid_of(q), k._grid_of(p))
+        k._nearest_both_all(p, q, *want)
+        for a, b in zip(got, want, strict=True):
+            assert np.array_equal(a, b, equal_nan=True), case
+        grid = k._grid_of(q)
+        if grid[0][2] > 0:  # the stroke shift's search, one point at a time
+            for x, y in p[np.all(np.abs(p) <= k.GRID_MAX_COORD, axis=1)]:
+                assert k._nearest(x, y, q, *grid) == k._nearest_all(x, y, q), case
+
+
 def test_a_fit_that_breaks_down_gives_a_map_flagged_as_not_registered(path):
     points = np.array([[10.0, 10.0], [20.0, 10.0], [30.0, 10.0]])
     targets = np.array([[10.5, 10.5], [20.5, 10.5], [30.5, 10.5]])
