@@ -191,6 +191,35 @@ def _nearest_both(mp, targets, d1, j1, d2, i2, tgrid, pgrid):
 
 
 @njit(cache=True, error_model="numpy")
+def nearest_squared(points, targets):
+    """(True, each point's squared distance to its nearest target), by the grid search; (False,
+    nothing) if the points or targets cannot be searched so (not finite, absurdly far out, or
+    none): the caller then takes every pair (``skeleton.nearest_distances``)."""
+    tgrid = _grid_of(targets)
+    geo, start, items = tgrid
+    out = np.empty(points.shape[0])
+    if geo[2] <= 0.0:
+        return False, out
+    for i in range(points.shape[0]):
+        x, y = points[i, 0], points[i, 1]
+        if not (abs(x) <= GRID_MAX_COORD and abs(y) <= GRID_MAX_COORD):
+            return False, out
+        out[i] = _nearest(x, y, targets, geo, start, items)[0]
+    return True, out
+
+
+@njit(cache=True, error_model="numpy")
+def nearest_squared_both(points, targets):
+    """(True, :func:`nearest_squared` of points to targets, and of targets to points); (False,
+    …) as there."""
+    ok, d1 = nearest_squared(points, targets)
+    if not ok:
+        return False, d1, d1
+    ok, d2 = nearest_squared(targets, points)
+    return ok, d1, d2
+
+
+@njit(cache=True, error_model="numpy")
 def _apply(m, points, out):
     for i in range(points.shape[0]):
         x, y = points[i, 0], points[i, 1]

@@ -317,17 +317,32 @@ def _squared_distances(p: np.ndarray, t: np.ndarray) -> np.ndarray:
 _NEAREST_BLOCK = 1 << 18  # point-target pairs per block: bounded memory, cache-sized work
 
 
+def _compiled():
+    """The registration's compiled loops where numba is loaded already (the study's process),
+    else None: ``register._compiled``. Their grid search gives the exhaustive search's least
+    squared distances bit for bit (the same differences squared and summed)."""
+    from teachingbot_cli.characters import register
+
+    return register._compiled()
+
+
 def nearest_distances(points: np.ndarray, targets: np.ndarray) -> np.ndarray:
     """Distance from each point to the nearest of ``targets`` (2-D; exhaustive, in blocks).
 
     The skeletons and strokes compared here have hundreds of points, so the exhaustive search
     costs what a KD-tree's construction and query do; the result is bit for bit
-    ``cKDTree(targets).query(points)[0]``.
+    ``cKDTree(targets).query(points)[0]``. Where numba is loaded, the registration's compiled
+    grid search finds the same distances in about a fifth of the time (:func:`_compiled`).
     """
     p = np.asarray(points, float).reshape(-1, 2)
     t = np.asarray(targets, float).reshape(-1, 2)
     if len(t) == 0:
         return np.full(len(p), np.inf)
+    kernel = _compiled()
+    if kernel is not None and len(p):
+        ok, sq = kernel.nearest_squared(np.ascontiguousarray(p), np.ascontiguousarray(t))
+        if ok:
+            return np.sqrt(sq, out=sq)
     out = np.empty(len(p))
     step = max(1, _NEAREST_BLOCK // len(t))
     for i in range(0, len(p), step):
@@ -342,6 +357,12 @@ def nearest_both(points: np.ndarray, targets: np.ndarray) -> tuple[np.ndarray, n
     blocks."""
     p = np.asarray(points, float).reshape(-1, 2)
     t = np.asarray(targets, float).reshape(-1, 2)
+    kernel = _compiled() if len(p) and len(t) else None
+    if kernel is not None:
+        ok, d1, d2 = kernel.nearest_squared_both(np.ascontiguousarray(p),
+                                                 np.ascontiguousarray(t))
+        if ok:
+            return np.sqrt(d1, out=d1), np.sqrt(d2, out=d2)
     if len(p) == 0 or len(t) == 0 or len(p) * len(t) > _NEAREST_BLOCK:
         return nearest_distances(p, t), nearest_distances(t, p)
     sq = _squared_distances(p, t)

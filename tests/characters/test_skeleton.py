@@ -100,10 +100,28 @@ def test_gaussian_1d_is_scipys_nearest_mode_filter_bit_for_bit():
         assert np.array_equal(skeleton.gaussian_1d(x, sigma), want), (n, sigma)
 
 
-def test_distances_are_scipys_bit_for_bit():
+@pytest.fixture(params=["compiled", "numpy"])
+def nearest_search(request, monkeypatch):
+    """The nearest distances by the registration's compiled grid search (numba loaded) or by
+    the exhaustive numpy search."""
+    from teachingbot_cli.characters import register
+
+    if request.param == "compiled":
+        import numba
+
+        if numba.config.DISABLE_JIT:
+            pytest.skip("numba's JIT is disabled (NUMBA_DISABLE_JIT): no compiled search")
+        assert skeleton._compiled() is not None
+    else:
+        monkeypatch.setattr(register, "_compiled", lambda: None)
+    return request.param
+
+
+def test_distances_are_scipys_bit_for_bit(nearest_search):
     """Point-to-point and nearest distances replaced ``cdist`` and ``cKDTree`` (for their
     import time): the very same numbers, on pixel centres and on arbitrary points, with
-    blocks split (more pairs than one block), one target, and no target at all."""
+    blocks split (more pairs than one block), one target, and no target at all — by either
+    search."""
     from scipy.spatial import cKDTree
     from scipy.spatial.distance import cdist
 
@@ -187,9 +205,9 @@ def test_arc_length_and_resample_are_the_diff_norm_and_stack_formulas_bit_for_bi
             assert np.array_equal(skeleton.resample(p, n), resample(p, n))
 
 
-def test_nearest_both_ways_from_one_matrix_is_each_way_alone():
+def test_nearest_both_ways_from_one_matrix_is_each_way_alone(nearest_search):
     """Both ways' nearest distances from one matrix are each way's own, bit for bit (empty
-    sets, NaN points, sets larger than one block)."""
+    sets, NaN points, sets larger than one block), by either search."""
     rng = np.random.default_rng(1)
     sizes = [(0, 5), (4, 0), (1, 1), (37, 120), (300, 260), (600, 500)]
     for n, m in sizes:
