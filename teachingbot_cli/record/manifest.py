@@ -2,7 +2,7 @@
 
 A session folder holds one MCAP file per writing and ``manifest.json``. The study runner
 rewrites the manifest atomically after every finished writing
-(:func:`teachingbot_cli.config.atomic_write_text`: readers see the old or the new file, never
+(:func:`teachingbot_cli.config.atomic_write_bytes`: readers see the old or the new file, never
 half of one), so that ``--resume`` knows exactly which writings are done. It records:
 
 - the protocol (name and digest: a session is resumed only under the protocol it started with),
