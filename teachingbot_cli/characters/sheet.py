@@ -391,6 +391,10 @@ def write_sheets(pages: Sequence[SheetPage], path: str | os.PathLike[str],
 
 DETECT_SIDE = 1600  # markers are looked for in a copy no larger than this (px, long side)
 DETECT_AS_IS = 0.8  # … or at most 1/0.8 of it (the photo's pyramid level, as it is)
+CELL_PX = 10  # a candidate's cells are read from its square warped to 10 px a cell (OpenCV: 4),
+CELL_MARGIN = 0.3  # … each from its middle 40 % (OpenCV: 74 %): a blurred cell's edge is grey
+SHARPEN_SIGMA_PX = 2.0  # a box's markers not all found are looked for again in a copy
+SHARPEN_AMOUNT = 1.5  # … sharpened by this unsharp mask (px of the search's scale)
 
 
 @dataclass(frozen=True)
@@ -455,8 +459,19 @@ def _detector():
 
     params = cv2.aruco.DetectorParameters()
     params.cornerRefinementMethod = cv2.aruco.CORNER_REFINE_SUBPIX
+    params.perspectiveRemovePixelPerCell = CELL_PX
+    params.perspectiveRemoveIgnoredMarginPerCell = CELL_MARGIN
     return cv2.aruco.ArucoDetector(cv2.aruco.getPredefinedDictionary(
         getattr(cv2.aruco, ARUCO_DICT)), params)
+
+
+def sharpened(grey: np.ndarray, sigma_px: float = SHARPEN_SIGMA_PX) -> np.ndarray:
+    """``grey`` with its edges steepened (unsharp mask of ``sigma_px``, ``SHARPEN_AMOUNT``): a
+    blurred marker's grey cells and soft outline turn back into black and white squares."""
+    import cv2
+
+    soft = cv2.GaussianBlur(grey, (0, 0), sigma_px)
+    return cv2.addWeighted(grey, 1.0 + SHARPEN_AMOUNT, soft, -SHARPEN_AMOUNT, 0)
 
 
 def detect_markers(grey: np.ndarray, box_mm: float | None = None,
@@ -486,12 +501,21 @@ def detect_markers(grey: np.ndarray, box_mm: float | None = None,
     corners, ids = _detect(detector, small, box_mm)
     seen = [] if ids is None else list(zip(corners, ids.ravel(), strict=True))
     retry = len(seen) % MARKERS_PER_BOX > 0  # some of a box's markers are missing
-    if not seen and scale < 1:
+    if not seen:
         # none at all: in a dark, blurred photo the search can miss every marker at one scale
-        # and see some at another; a look at half that size tells whether the sheet has any
-        # (all an unmarked photo pays) before the full-size search
-        _, coarse = _detect(detector, pyramid.level(level + 1), None)
+        # and see some at another or once sharpened; a look at half that size, sharpened
+        # alike, tells whether the sheet has any (all an unmarked photo pays) before the
+        # searches below (it saw some wherever the unsharpened half did, and in 15 more of
+        # 491 marked hard photos)
+        half = sharpened(pyramid.level(level + 1), SHARPEN_SIGMA_PX / 2)
+        _, coarse = _detect(detector, half, None)
         retry = coarse is not None and len(coarse) > 0
+    if retry:
+        # blurred markers' cells read once sharpened, at the search's scale
+        more, more_ids = _detect(detector, sharpened(small), box_mm)
+        if more_ids is not None and len(more_ids) > len(seen):
+            seen = list(zip(more, more_ids.ravel(), strict=True))
+        retry = len(seen) % MARKERS_PER_BOX > 0 or not seen
     if retry and scale < 1:
         # small or blurred markers show at full size
         more, more_ids = _detect(detector, grey, box_mm)

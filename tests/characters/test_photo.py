@@ -166,24 +166,56 @@ def test_a_small_sample_of_the_generated_set(char_source, refs):
     assert sum(passed) / len(passed) >= 0.9
 
 
-def test_markers_missed_at_the_working_scale_are_looked_for_at_full_size(char_source, refs):
-    """A dark, blurred photo (generated, development seed 3) in which the marker search at the
-    working scale sees none of the four markers, and at full size three: read in the markers
-    frame with both strokes passed, not in the ink frame with both missing. An unmarked photo
-    finds none at any scale."""
+def _working_scale(grey):
     from teachingbot_cli.characters import sheet
 
-    case = make_case(CaseSpec("hard", True, "十", "normal", 3), char_source.get("十"))
-    grey = cv2.cvtColor(case.image, cv2.COLOR_BGR2GRAY)
     small = grey
     while max(small.shape) * sheet.DETECT_AS_IS > sheet.DETECT_SIDE:
         small = cv2.pyrDown(small)
     assert small.shape != grey.shape
-    ids = sheet._detect(sheet._detector(), small, BOX_MM)[1]
+    return small
+
+
+def test_blurred_markers_are_read_from_the_middles_of_their_cells(char_source, refs):
+    """A dark, blurred photo (generated, development seed 3) in which OpenCV's marker search,
+    as it comes, sees none of the four markers at the working scale (it reads each cell from
+    4 × 4 px of the candidate, 74 % of the cell, where blur has greyed its edges); read from
+    the middle of cells of 10 × 10 px all four are seen there, and the writing is read in the
+    markers frame with both strokes passed, not in the ink frame with both missing. An
+    unmarked photo finds none at any scale."""
+    from teachingbot_cli.characters import sheet
+
+    case = make_case(CaseSpec("hard", True, "十", "normal", 3), char_source.get("十"))
+    small = _working_scale(cv2.cvtColor(case.image, cv2.COLOR_BGR2GRAY))
+    params = cv2.aruco.DetectorParameters()
+    params.cornerRefinementMethod = cv2.aruco.CORNER_REFINE_SUBPIX
+    as_it_comes = cv2.aruco.ArucoDetector(cv2.aruco.getPredefinedDictionary(
+        getattr(cv2.aruco, sheet.ARUCO_DICT)), params)
+    ids = sheet._detect(as_it_comes, small, BOX_MM)[1]
     assert ids is None or len(ids) == 0  # none at that scale
-    assert len(sheet.detect_markers(grey, BOX_MM)) >= 3
+    assert sorted(sheet._detect(sheet._detector(), small, BOX_MM)[1].ravel()) == [0, 1, 2, 3]
     w = _extract(refs, case)
-    assert w.frame == "markers"
+    assert w.frame == "markers" and w.detection["markers_used"] == 4
     assert _passed(case, w) == [True, True]
     plain = make_case(CaseSpec("hard", False, "十", "normal", 3), char_source.get("十"))
     assert sheet.detect_markers(cv2.cvtColor(plain.image, cv2.COLOR_BGR2GRAY), BOX_MM) == []
+
+
+def test_markers_seen_only_sharpened_are_found(char_source, refs):
+    """A dark, blurred photo (generated, development seed 9) whose markers the search at the
+    working scale misses, all four, and finds once the picture is sharpened (unsharp mask):
+    read in the markers frame with every stroke passed (in the ink frame, none passed)."""
+    from teachingbot_cli.characters import sheet
+
+    case = make_case(CaseSpec("hard", True, "田", "normal", 9), char_source.get("田"))
+    grey = cv2.cvtColor(case.image, cv2.COLOR_BGR2GRAY)
+    small = _working_scale(grey)
+    ids = sheet._detect(sheet._detector(), small, BOX_MM)[1]
+    assert ids is None or len(ids) == 0
+    ids = sheet._detect(sheet._detector(), sheet.sharpened(small), BOX_MM)[1]
+    assert sorted(ids.ravel()) == [0, 1, 2, 3]
+    assert [m.id for m in sheet.detect_markers(grey, BOX_MM)] == [0, 1, 2, 3]
+    w = _extract(refs, case)
+    assert w.frame == "markers" and w.detection["markers_used"] == 4
+    assert all(_passed(case, w))
+

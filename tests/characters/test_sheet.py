@@ -156,9 +156,11 @@ def test_sheet_make_follows_the_slot_recorded_at_enrolment(tb, tmp_path, quick_p
 
 
 def test_a_blurred_marker_is_recovered_where_the_layout_puts_it_and_none_is_invented():
-    """The top-left marker blurred until the plain search rejects its cells: with the box size
-    it is found again where the other three put it (its corners within half a millimetre); painted out,
-    it is not found at all."""
+    """The top-left marker blurred: by 3.5 px (1.2 mm) its cells still read, taken from their
+    middles, and the plain search finds it, its corners within half a millimetre; by 4.5 px the
+    plain search rejects its cells, and with the box size it is found again where the other
+    three put it (its corners within 1 mm: so blurred a square's corners are round); painted
+    out, it is not found at all."""
     lab = sheet.SheetLabel("P0-1", "口/pretest/1", 200.0, 0)
     page = sheet.SheetPage(sheet.sheet_layout("a4", 200.0), (lab,))
     px = 3.0
@@ -166,12 +168,19 @@ def test_a_blurred_marker_is_recovered_where_the_layout_puts_it_and_none_is_inve
     ox, oy = page.layout.origins[0]
     square = page.layout.geometry.markers[0] + (ox, oy)
     (xa, ya), (xb, yb) = ((square[0] - 3) * px).astype(int), ((square[2] + 3) * px).astype(int)
-    blurred = img.copy()
-    blurred[ya:yb, xa:xb] = cv2.GaussianBlur(img, (0, 0), 3.5)[ya:yb, xa:xb]
-    assert [m.id for m in sheet.detect_markers(blurred)] == [1, 2, 3]
-    found = sheet.detect_markers(blurred, 200.0)
+
+    def blurred(sigma):
+        out = img.copy()
+        out[ya:yb, xa:xb] = cv2.GaussianBlur(img, (0, 0), sigma)[ya:yb, xa:xb]
+        return out
+
+    found = sheet.detect_markers(blurred(3.5))
     assert [m.id for m in found] == [0, 1, 2, 3]
     assert np.abs(found[0].corners - square * px).max() <= 1.5
+    assert [m.id for m in sheet.detect_markers(blurred(4.5))] == [1, 2, 3]
+    found = sheet.detect_markers(blurred(4.5), 200.0)
+    assert [m.id for m in found] == [0, 1, 2, 3]
+    assert np.abs(found[0].corners - square * px).max() <= 3.0
     blank = img.copy()
     blank[ya:yb, xa:xb] = 255
     assert [m.id for m in sheet.detect_markers(blank, 200.0)] == [1, 2, 3]
