@@ -272,16 +272,39 @@ def _from_markers(bgr, grey8, markers, box_mm, size, key, detection, pyramid=Non
         detection.update({"method": "one marker + sheet layout", "paper": paper,
                           "sheet_corners_px": np.round(quad, 2).tolist()})
         fix = sheet.BoxFix(slot, h_box, fix.markers, float("nan"))
+    refined = None
+    if len(fix.markers) == 2 and (fix.markers[0].role - fix.markers[1].role) % 2:
+        # two markers along one side of the box (the others in shadow or blur): their corners
+        # span a tenth of the box across it, so the perspective they give is a guess. The
+        # sheet's outline spans it (when the layout puts both markers where they are seen),
+        # but may be cut by a shadow or the picture's edge: of the two, the one whose box
+        # the printed border follows along more of each side is taken
+        quad = find_sheet(grey8, pyramid)
+        placed = _box_from_layout(quad, fix.markers, box_mm, size) if quad is not None \
+            else None
+        if placed is not None:
+            paper, h_box = placed
+            own, own_support = border_fit(bgr, fix.homography, box_mm, size)
+            laid, laid_support = border_fit(bgr, h_box, box_mm, size)
+            detection["border_support"] = {"markers": round(own_support, 3),
+                                           "sheet layout": round(laid_support, 3)}
+            refined = own
+            if laid_support >= own_support:
+                detection.update({"method": "two markers + sheet layout", "paper": paper,
+                                  "sheet_corners_px": np.round(quad, 2).tolist()})
+                fix = sheet.BoxFix(slot, h_box, fix.markers, float("nan"))
+                refined = laid
+            if refined is None:
+                refined = False  # looked for, not found: not again below
     detection.setdefault("method", "markers")
     detection.update({"slot": slot, "markers_used": len(fix.markers),
                       "marker_rms_px": round(fix.rms_px, 3) if np.isfinite(fix.rms_px) else None,
                       "label": label.encode() if label else None})
     # the homography from the markers, refined by the box's printed border → the work image
     image_to_box = fix.homography
-    refined = None
-    if len(fix.markers) < MARKERS_FOR_EXACT or not fix.rms_px < 1.0:
+    if refined is None and (len(fix.markers) < MARKERS_FOR_EXACT or not fix.rms_px < 1.0):
         refined = refine_by_border(bgr, fix.homography, box_mm, size)
-    if refined is not None:
+    if refined is not None and refined is not False:
         shift = np.abs(_apply(np.linalg.inv(refined), _BOX_CORNERS * size)
                        - _apply(np.linalg.inv(fix.homography), _BOX_CORNERS * size)).max()
         detection["border_refined_px"] = round(float(shift), 2)
@@ -297,6 +320,8 @@ def _from_markers(bgr, grey8, markers, box_mm, size, key, detection, pyramid=Non
 
 _BOX_CORNERS = np.array([[0, 0], [1, 0], [1, 1], [0, 1]], float)
 MARKERS_FOR_EXACT = 4  # with fewer markers seen the box's printed border refines the map
+LAYOUT_MM = 8.0  # the sheet's outline and layout put one or two markers within 8 mm of where
+# they are seen
 REFINE_MARGIN = 0.06  # the border is looked for in the box ± 6 %
 REFINE_BAND = 0.02  # … within 2 % of where the markers put each side
 REFINE_MAX_SHIFT = 0.04  # a refinement moving a corner more than 4 % of the box is not taken
@@ -304,7 +329,16 @@ REFINE_MAX_SHIFT = 0.04  # a refinement moving a corner more than 4 % of the box
 
 def refine_by_border(bgr: np.ndarray, image_to_box: np.ndarray, box_mm: float, size: int
                      ) -> np.ndarray | None:
-    """The box's homography from its printed border, near where the markers put it.
+    """The box's homography from its printed border, near where the markers put it (see
+    :func:`border_fit`)."""
+    return border_fit(bgr, image_to_box, box_mm, size)[0]
+
+
+def border_fit(bgr: np.ndarray, image_to_box: np.ndarray, box_mm: float, size: int
+               ) -> tuple[np.ndarray | None, float]:
+    """The box's homography from its printed border, near where the markers put it, and the
+    border's support: the least share, over the four sides, of the places along a side where
+    a border pixel lies within the band.
 
     The markers sit outside the box, so lens distortion, a bent page or a marker seen alone
     (one marker's four corners extrapolated over the box) leave the box a few pixels off. The
@@ -327,6 +361,7 @@ def refine_by_border(bgr: np.ndarray, image_to_box: np.ndarray, box_mm: float, s
     q0, q1 = qx / box_mm, (qx + qs) / box_mm
     band = REFINE_BAND
     fits = []
+    support = 1.0
     for side in range(4):
         # sample the side across its length; at each place take the line pixel nearest to
         # where the markers put the border (the desk or the page's edge may lie behind it)
@@ -362,20 +397,21 @@ def refine_by_border(bgr: np.ndarray, image_to_box: np.ndarray, box_mm: float, s
                 hi += 1
             o = 0.5 * (offs[lo] + offs[hi])
             found.append((t, expect + o) if horizontal else (expect + o, t))
+        support = min(support, len(found) / len(ts))
         if len(found) < 0.4 * len(ts):
-            return None
+            return None, support
         sel = (np.array(found) + m) * k
         vx, vy, px, py = cv2.fitLine(sel.astype(np.float32), cv2.DIST_HUBER, 0, 0.01, 0.01).ravel()
         fits.append((np.array([px, py], float), np.array([vx, vy], float)))
     corners = _corners(fits)  # top, right, bottom, left: TL, TR, BR, BL
     if corners is None:
-        return None
+        return None, support
     expected = (_BOX_CORNERS + m) * k
     if np.abs(corners - expected).max() > REFINE_MAX_SHIFT * k:
-        return None
+        return None, support
     work_to_box = cv2.getPerspectiveTransform(corners.astype(np.float32),
                                               (_BOX_CORNERS * size).astype(np.float32))
-    return work_to_box.astype(np.float64) @ to_work
+    return work_to_box.astype(np.float64) @ to_work, support
 
 
 def _turn_of(image_to_box: np.ndarray) -> int:
@@ -582,26 +618,30 @@ def _without_markers(bgr, grey8, box_mm, size, frame, key, detection, pyramid=No
     return loc
 
 
-def _box_from_layout(quad: np.ndarray, marker: sheet.Marker, box_mm: float, size: int
-                     ) -> tuple[str, np.ndarray] | None:
+def _box_from_layout(quad: np.ndarray, markers: sheet.Marker | tuple[sheet.Marker, ...],
+                     box_mm: float, size: int) -> tuple[str, np.ndarray] | None:
     """(paper, image → box homography) from the sheet's outline and the page layout: the
-    assignment of the outline's corners to the page's whose layout puts the seen marker where
-    it is (within 8 mm) wins. None when no paper size and assignment fits."""
+    assignment of the outline's corners to the page's whose layout puts the seen markers (of
+    one box) where they are (within ``LAYOUT_MM``) wins. None when no paper size and
+    assignment fits."""
     import cv2
 
+    markers = (markers,) if isinstance(markers, sheet.Marker) else tuple(markers)
+    slot = markers[0].slot
+    corners = np.concatenate([m.corners for m in markers])
     best = None
     for paper, (w, h) in sheet.PAPERS_MM.items():
         layout = sheet.sheet_layout(paper, box_mm)
-        if marker.slot >= len(layout.origins):
+        if slot >= len(layout.origins):
             continue
-        ox, oy = layout.origins[marker.slot]
-        expected = layout.geometry.markers[marker.role] + (ox, oy)
+        ox, oy = layout.origins[slot]
+        expected = np.concatenate([layout.geometry.markers[m.role] for m in markers]) + (ox, oy)
         page = np.array([[0, 0], [w, 0], [w, h], [0, h]], np.float32)
         for shift in range(4):
             src = np.roll(quad, -shift, axis=0).astype(np.float32)
             to_page = cv2.getPerspectiveTransform(src, page).astype(np.float64)
-            err = float(np.abs(_apply(to_page, marker.corners) - expected).max())
-            if err < 8.0 and (best is None or err < best[0]):
+            err = float(np.abs(_apply(to_page, corners) - expected).max())
+            if err < LAYOUT_MM and (best is None or err < best[0]):
                 to_box = np.array([[size / box_mm, 0, -ox * size / box_mm],
                                    [0, size / box_mm, -oy * size / box_mm], [0, 0, 1.0]])
                 best = (err, paper, to_box @ to_page)

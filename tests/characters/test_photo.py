@@ -219,3 +219,29 @@ def test_markers_seen_only_sharpened_are_found(char_source, refs):
     assert w.frame == "markers" and w.detection["markers_used"] == 4
     assert all(_passed(case, w))
 
+
+def test_two_markers_along_one_side_take_the_box_from_the_sheet_outline(char_source, refs,
+                                                                        monkeypatch):
+    """A hard photo (generated, development seed 1) whose two lower markers are taken away, as
+    if lost in shadow: the top two's corners, a tenth of the box across, put its far side
+    more than 3 % of the box off; the sheet's outline and layout, which the printed border
+    follows as well, put every corner within 1 %, and every stroke passes."""
+    from teachingbot_cli.characters import sheet
+
+    case = make_case(CaseSpec("hard", True, "丨", "normal", 1), char_source.get("丨"))
+    grey = cv2.cvtColor(case.image, cv2.COLOR_BGR2GRAY)
+    markers = sheet.detect_markers(grey, BOX_MM)
+    assert [m.id for m in markers] == [0, 1, 2, 3]
+    top = [m for m in markers if m.role in (0, 1)]
+    truth = np.asarray(case.box_corners_image, float)
+    side = np.linalg.norm(truth[1] - truth[0])
+    own = sheet.locate_box(top, 0, BOX_MM, 128).homography
+    refined = photo.refine_by_border(case.image, own, BOX_MM, 128)
+    alone = photo._apply(np.linalg.inv(refined if refined is not None else own),
+                         photo._BOX_CORNERS * 128)
+    assert np.abs(alone - truth).max() > 0.03 * side
+    monkeypatch.setattr(sheet, "detect_markers", lambda *a, **k: top)
+    w = _extract(refs, case)
+    assert w.detection["method"] == "two markers + sheet layout"
+    assert np.abs(np.asarray(w.detection["box_corners_px"]) - truth).max() < 0.01 * side
+    assert all(_passed(case, w))
