@@ -31,7 +31,7 @@ JUDGEMENT_SHORT = {  # (family, markers): the held-out judgement counts below 90
     ("photo", "plain"): "blank no_ink 8/9, missing 5/8, extra 7/9",
     ("photo", "markers"): "missing reported 7/8",
     ("hard", "plain"): "blank no_ink 5/9, missing 4/8, extra 7/9, false extra 14/45",
-    ("hard", "markers"): "extra reported 8/9, false extra 5/45",
+    ("hard", "markers"): "false extra 5/45",
 }
 
 
