@@ -478,7 +478,9 @@ def detect_markers(grey: np.ndarray, box_mm: float | None = None,
                    pyramid: Pyramid | None = None) -> list[Marker]:
     """The sheet markers in a uint8 grey image (looked for at about ``DETECT_SIDE`` px, corners
     refined on the full image). A marker id seen twice (two sheets in one photo) keeps the
-    larger.
+    larger. When the markers of a box are not all seen, they are looked for again in a
+    sharpened copy (:func:`sharpened`), then in the full image; when none is seen, only if a
+    sharpened look at half the size sees some.
 
     With ``box_mm`` (the box size the sheet was printed for), a box whose markers were not all
     found has the missing ones looked for where the layout puts them (OpenCV's
