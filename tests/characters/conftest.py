@@ -29,3 +29,20 @@ def random_lines(rng: np.random.Generator, shape: tuple[int, int], fewest: int, 
         b = (int(rng.integers(-5, shape[1] + 5)), int(rng.integers(-5, shape[0] + 5)))
         cv2.line(u8, a, b, 1, int(rng.integers(1, widest + 1)))
     return u8
+
+
+def compiled_or_numpy(request, monkeypatch, compiled) -> str:
+    """For a fixture with params ``["compiled", "numpy"]``: the registration's compiled loops
+    (``compiled()``, the module's own check, must then find them; skipped when numba's JIT is
+    disabled) or its numpy ones (``register._compiled`` made to find none)."""
+    from teachingbot_cli.characters import register
+
+    if request.param == "compiled":
+        import numba
+
+        if numba.config.DISABLE_JIT:
+            pytest.skip("numba's JIT is disabled (NUMBA_DISABLE_JIT): no compiled loops to test")
+        assert compiled() is not None
+    else:
+        monkeypatch.setattr(register, "_compiled", lambda: None)
+    return request.param

@@ -125,15 +125,9 @@ def cases(refs):
 @pytest.fixture(params=["compiled", "numpy"])
 def path(request, monkeypatch):
     """Run register's compiled loops or its numpy ones."""
-    if request.param == "compiled":
-        import numba
+    from tests.characters.conftest import compiled_or_numpy
 
-        if numba.config.DISABLE_JIT:
-            pytest.skip("numba's JIT is disabled (NUMBA_DISABLE_JIT): no compiled loops to test")
-        assert register._compiled() is not None
-    else:
-        monkeypatch.setattr(register, "_compiled", lambda: None)
-    return request.param
+    return compiled_or_numpy(request, monkeypatch, register._compiled)
 
 
 def test_icp_agrees_with_the_k_d_tree_implementation(cases, path):

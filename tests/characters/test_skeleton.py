@@ -104,17 +104,9 @@ def test_gaussian_1d_is_scipys_nearest_mode_filter_bit_for_bit():
 def nearest_search(request, monkeypatch):
     """The nearest distances by the registration's compiled grid search (numba loaded) or by
     the exhaustive numpy search."""
-    from teachingbot_cli.characters import register
+    from tests.characters.conftest import compiled_or_numpy
 
-    if request.param == "compiled":
-        import numba
-
-        if numba.config.DISABLE_JIT:
-            pytest.skip("numba's JIT is disabled (NUMBA_DISABLE_JIT): no compiled search")
-        assert skeleton._compiled() is not None
-    else:
-        monkeypatch.setattr(register, "_compiled", lambda: None)
-    return request.param
+    return compiled_or_numpy(request, monkeypatch, skeleton._compiled)
 
 
 def test_distances_are_scipys_bit_for_bit(nearest_search):

@@ -115,28 +115,21 @@ def _heic_header() -> bytes:
     return (8 + len(ftyp)).to_bytes(4, "big") + ftyp + bytes(64)
 
 
-def test_an_iphone_heic_in_the_folder_is_reported_not_waited_past(tmp_path, quick_protocol):
+@pytest.mark.parametrize("name, content, words", [
+    ("IMG_0001.HEIC", _heic_header(), ("HEIC", "JPEG")),  # an iPhone's photo
+    ("scan0001.pdf", b"%PDF-1.4\n1 0 obj\n<<>>\nendobj\n", ("PDF", "PNG or JPEG")),  # a scanner's
+])
+def test_a_photo_or_scan_of_a_kind_not_read_here_is_reported_not_waited_past(
+        tmp_path, quick_protocol, name, content, words):
     told: list[str] = []
-    heic = tmp_path / "IMG_0001.HEIC"
+    bad = tmp_path / name
     src = _folder_source(tmp_path, quick_protocol.capture,
-                         [lambda: heic.write_bytes(_heic_header()),
+                         [lambda: bad.write_bytes(content),
                           lambda: _png(tmp_path / "IMG_0001.png")], told)
     got = src.write(REQUEST)
     assert got.notes["image_file"] == str(tmp_path / "IMG_0001.png")
-    said = [m for m in told if str(heic) in m]
-    assert said and "HEIC" in said[0] and "JPEG" in said[0] and "again" in said[0], told
-
-
-def test_a_scanners_pdf_in_the_folder_is_reported_not_waited_past(tmp_path, quick_protocol):
-    told: list[str] = []
-    pdf = tmp_path / "scan0001.pdf"
-    src = _folder_source(tmp_path, quick_protocol.capture,
-                         [lambda: pdf.write_bytes(b"%PDF-1.4\n1 0 obj\n<<>>\nendobj\n"),
-                          lambda: _png(tmp_path / "scan0001.png")], told)
-    got = src.write(REQUEST)
-    assert got.notes["image_file"] == str(tmp_path / "scan0001.png")
-    said = [m for m in told if str(pdf) in m]
-    assert said and "PDF" in said[0] and "PNG or JPEG" in said[0] and "again" in said[0], told
+    said = [m for m in told if str(bad) in m]
+    assert said and all(w in said[0] for w in (*words, "again")), told
 
 
 def test_an_unreadable_image_put_in_again_under_its_name_is_read(tmp_path, quick_protocol):
