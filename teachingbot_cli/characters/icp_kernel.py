@@ -75,6 +75,12 @@ GRID_MAX_COORD = 1e7
 
 
 @njit(cache=True, error_model="numpy")
+def _searchable(x, y):
+    """Whether (x, y) can be searched in a grid: finite and within GRID_MAX_COORD."""
+    return abs(x) <= GRID_MAX_COORD and abs(y) <= GRID_MAX_COORD  # False for NaN too
+
+
+@njit(cache=True, error_model="numpy")
 def _grid(b, geo, start, items):
     """Bucket the rows of ``b`` in a grid of square cells: ``geo`` = [x0, y0, cell, nx, ny];
     the rows in cell c = gy·nx + gx are ``items[start[c]:start[c + 1]]``, in index order
@@ -84,7 +90,7 @@ def _grid(b, geo, start, items):
     x0, y0, x1, y1 = np.inf, np.inf, -np.inf, -np.inf
     for k in range(n):
         x, y = b[k, 0], b[k, 1]
-        if not (abs(x) <= GRID_MAX_COORD and abs(y) <= GRID_MAX_COORD):  # NaN too
+        if not _searchable(x, y):
             return False
         x0, x1 = min(x0, x), max(x1, x)
         y0, y1 = min(y0, y), max(y1, y)
@@ -202,7 +208,7 @@ def nearest_squared(points, targets):
         return False, out
     for i in range(points.shape[0]):
         x, y = points[i, 0], points[i, 1]
-        if not (abs(x) <= GRID_MAX_COORD and abs(y) <= GRID_MAX_COORD):
+        if not _searchable(x, y):
             return False, out
         out[i] = _nearest(x, y, targets, geo, start, items)[0]
     return True, out
@@ -353,7 +359,7 @@ def shift(points, targets, max_shift, cauchy, iterations, tol):
         for i in range(n1):
             x = points[i, 0] + tx
             y = points[i, 1] + ty
-            if geo[2] > 0.0 and abs(x) <= GRID_MAX_COORD and abs(y) <= GRID_MAX_COORD:
+            if geo[2] > 0.0 and _searchable(x, y):
                 best, bj = _nearest(x, y, targets, geo, start, items)
             else:
                 best, bj = _nearest_all(x, y, targets)

@@ -272,7 +272,8 @@ def _from_markers(bgr, grey8, markers, box_mm, size, key, detection, pyramid=Non
         detection.update({"method": "one marker + sheet layout", "paper": paper,
                           "sheet_corners_px": np.round(quad, 2).tolist()})
         fix = sheet.BoxFix(slot, h_box, fix.markers, float("nan"))
-    refined = None
+    refined = None  # the border's homography, when the border was looked for and found
+    border_looked = False
     if len(fix.markers) == 2 and (fix.markers[0].role - fix.markers[1].role) % 2:
         # two markers along one side of the box (the others in shadow or blur): their corners
         # span a tenth of the box across it, so the perspective they give is a guess. The
@@ -288,23 +289,22 @@ def _from_markers(bgr, grey8, markers, box_mm, size, key, detection, pyramid=Non
             laid, laid_support = border_fit(bgr, h_box, box_mm, size)
             detection["border_support"] = {"markers": round(own_support, 3),
                                            "sheet layout": round(laid_support, 3)}
+            border_looked = True
             refined = own
             if laid_support >= own_support:
                 detection.update({"method": "two markers + sheet layout", "paper": paper,
                                   "sheet_corners_px": np.round(quad, 2).tolist()})
                 fix = sheet.BoxFix(slot, h_box, fix.markers, float("nan"))
                 refined = laid
-            if refined is None:
-                refined = False  # looked for, not found: not again below
     detection.setdefault("method", "markers")
     detection.update({"slot": slot, "markers_used": len(fix.markers),
                       "marker_rms_px": round(fix.rms_px, 3) if np.isfinite(fix.rms_px) else None,
                       "label": label.encode() if label else None})
     # the homography from the markers, refined by the box's printed border → the work image
     image_to_box = fix.homography
-    if refined is None and (len(fix.markers) < MARKERS_FOR_EXACT or not fix.rms_px < 1.0):
+    if not border_looked and (len(fix.markers) < MARKERS_FOR_EXACT or not fix.rms_px < 1.0):
         refined = refine_by_border(bgr, fix.homography, box_mm, size)
-    if refined is not None and refined is not False:
+    if refined is not None:
         shift = np.abs(_apply(np.linalg.inv(refined), _BOX_CORNERS * size)
                        - _apply(np.linalg.inv(fix.homography), _BOX_CORNERS * size)).max()
         detection["border_refined_px"] = round(float(shift), 2)
@@ -320,8 +320,7 @@ def _from_markers(bgr, grey8, markers, box_mm, size, key, detection, pyramid=Non
 
 _BOX_CORNERS = np.array([[0, 0], [1, 0], [1, 1], [0, 1]], float)
 MARKERS_FOR_EXACT = 4  # with fewer markers seen the box's printed border refines the map
-LAYOUT_MM = 8.0  # the sheet's outline and layout put one or two markers within 8 mm of where
-# they are seen
+LAYOUT_MM = 8.0  # the outline and layout must put the seen markers within 8 mm of where seen
 REFINE_MARGIN = 0.06  # the border is looked for in the box ± 6 %
 REFINE_BAND = 0.02  # … within 2 % of where the markers put each side
 REFINE_MAX_SHIFT = 0.04  # a refinement moving a corner more than 4 % of the box is not taken

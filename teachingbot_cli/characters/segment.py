@@ -149,16 +149,6 @@ def _header(path: str | os.PathLike[str]) -> tuple[str, int, int, int] | None:
         Image.MAX_IMAGE_PIXELS = saved
 
 
-def exif_orientation(path: str | os.PathLike[str]) -> int:
-    """The EXIF Orientation :func:`read_image` applies to ``path`` (1: none, the pixels as
-    stored; a TIFF's own orientation, applied by OpenCV's decoder, is not counted)."""
-    try:
-        header = _header(path)
-    except OSError:
-        return 1
-    return 1 if header is None else header[3]
-
-
 def upright(image: np.ndarray, orientation: int) -> np.ndarray:
     """The picture as its EXIF ``orientation`` says it is to be seen (a phone held upright
     often stores the sensor's pixels sideways and records the turn in this tag instead of
@@ -202,7 +192,16 @@ def _unreadable_kind(path: str) -> str | None:
 def read_image(path: str | os.PathLike[str], *, max_pixels: int = MAX_IMAGE_PIXELS,
                max_bytes: int = MAX_IMAGE_BYTES) -> np.ndarray:
     """Read an image file (bit depth, channels, alpha kept), turned upright as its EXIF
-    Orientation says (:func:`upright`; what any picture viewer shows).
+    Orientation says (:func:`upright`; what any picture viewer shows). See
+    :func:`read_oriented`, which also says the Orientation applied."""
+    return read_oriented(path, max_pixels=max_pixels, max_bytes=max_bytes)[0]
+
+
+def read_oriented(path: str | os.PathLike[str], *, max_pixels: int = MAX_IMAGE_PIXELS,
+                  max_bytes: int = MAX_IMAGE_BYTES) -> tuple[np.ndarray, int]:
+    """(picture, EXIF Orientation applied): :func:`read_image`, and 1–8 as the file's tag says
+    (1: the pixels as stored; a TIFF's own orientation, which OpenCV's decoder applies, is not
+    counted).
 
     The file's size and the picture's size (from its header) are checked before anything is
     decoded. Missing, empty, too large, unreadable, corrupt and non-image files raise a
@@ -227,12 +226,7 @@ def read_image(path: str | os.PathLike[str], *, max_pixels: int = MAX_IMAGE_PIXE
     if size == 0:
         raise DataError(f"{p}: the file is empty, expected an image (PNG, JPEG, TIFF, …)")
     if header is None:
-        what = _unreadable_kind(p)
-        if what is not None:
-            raise DataError(f"{p}: {what}")
-        kind = "a corrupt or truncated image" if p.lower().endswith(IMAGE_SUFFIXES) \
-            else "not an image file"
-        raise DataError(f"{p}: {kind}: cannot be decoded (expected PNG, JPEG, TIFF, BMP, …)")
+        raise _undecodable(p)
     fmt, width, height, orientation = header
     if width * height > max_pixels:
         raise DataError(f"{p}: the {fmt} declares {width} × {height} pixels "
@@ -253,10 +247,19 @@ def read_image(path: str | os.PathLike[str], *, max_pixels: int = MAX_IMAGE_PIXE
     finally:
         log.setLogLevel(level)
     if image is None or image.size == 0:
+        raise _undecodable(p)
+    return upright(image, orientation), orientation
+
+
+def _undecodable(p: str) -> DataError:
+    """The one-line error for a file that cannot be decoded: what it is when its first bytes
+    say (a HEIC photo, a PDF), else a damaged image or not an image at all."""
+    what = _unreadable_kind(p)
+    if what is None:
         kind = "a corrupt or truncated image" if p.lower().endswith(IMAGE_SUFFIXES) \
             else "not an image file"
-        raise DataError(f"{p}: {kind}: cannot be decoded (expected PNG, JPEG, TIFF, BMP, …)")
-    return upright(image, orientation)
+        what = f"{kind}: cannot be decoded (expected PNG, JPEG, TIFF, BMP, …)"
+    return DataError(f"{p}: {what}")
 
 
 def to_grey(image: np.ndarray) -> np.ndarray:

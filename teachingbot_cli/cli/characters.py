@@ -176,11 +176,11 @@ def register(root: typer.Typer) -> None:
         """
         from teachingbot_cli.characters.photo import extract
         from teachingbot_cli.characters.reference import reference_for
-        from teachingbot_cli.characters.segment import read_image
+        from teachingbot_cli.characters.segment import read_oriented
 
         proto = _protocol(protocol)
         ref = reference_for(proto, _char(char))
-        picture = read_image(image)
+        picture, orientation = read_oriented(image)
         writing = extract(picture, ref, frame, proto.page.char_box_m * 1000.0, key,
                           proto.characters.segmentation)
         if figure is not None:
@@ -189,9 +189,7 @@ def register(root: typer.Typer) -> None:
             figure.parent.mkdir(parents=True, exist_ok=True)
             photo_figure(picture, ref, writing, figure)
         if as_json:
-            from teachingbot_cli.characters.segment import exif_orientation
-
-            print_json({"image": str(image), "exif_orientation": exif_orientation(image),
+            print_json({"image": str(image), "exif_orientation": orientation,
                         **writing.as_dict()})
         else:
             from rich.table import Table

@@ -114,11 +114,15 @@ class SimServer:
         self.python = sim_python(cache)
         self.model = fr3_model(cache)
         self._chosen = host is None  # a free address found here can be taken meanwhile
-        self.host = host or free_address()
         self._log = log
         self._cache = cache
-        self.log = log or (cache or cache_dir()) / f"franka-sim-{self.host}.log"
+        self._use(host or free_address())
         self.proc: subprocess.Popen | None = None
+
+    def _use(self, host: str) -> None:
+        """Serve on ``host``, logging to the given log or to one named by it."""
+        self.host = host
+        self.log = self._log or (self._cache or cache_dir()) / f"franka-sim-{host}.log"
 
     @property
     def pid(self) -> int | None:
@@ -136,8 +140,7 @@ class SimServer:
                 if not (self._chosen and attempt < attempts and self._address_taken()):
                     raise
             attempt += 1
-            self.host = free_address(first=int(self.host.rsplit(".", 1)[1]) + 1)
-            self.log = self._log or (self._cache or cache_dir()) / f"franka-sim-{self.host}.log"
+            self._use(free_address(first=int(self.host.rsplit(".", 1)[1]) + 1))
 
     def _address_taken(self) -> bool:
         with contextlib.suppress(OSError):

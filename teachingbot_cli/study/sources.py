@@ -153,14 +153,17 @@ class WatchedFolder:
         unreadable = _Unreadable(self.capture.max_retries, request)
         while True:
             new = self._new()
-            if self.matcher is not None and new:
+            if new:
+                as_found = {p.name: self._identity(p) for p in new}
                 n_bad = len(unreadable.paths)
-                before = {p.name: self._identity(p) for p in new}
-                picked = self.matcher.pick(request, new, self._stable, self._seen, self.announce,
-                                           unreadable)
+                if self.matcher is not None:
+                    picked = self.matcher.pick(request, new, self._stable, self._seen,
+                                               self.announce, unreadable)
+                else:
+                    picked = self._first(request, new[0], unreadable)
+                for bad in unreadable.paths[n_bad:]:
+                    self._unreadable[bad.name] = as_found[bad.name]
                 if len(unreadable.paths) > n_bad:
-                    for bad in unreadable.paths[n_bad:]:
-                        self._unreadable[bad.name] = before[bad.name]
                     waiting_since = self.clock()
                 if picked is not None:
                     path, image, notes = picked
@@ -169,28 +172,24 @@ class WatchedFolder:
                     return CapturedWriting(image, None, float(max(floor, elapsed)),
                                            {"image_file": str(path), "waited_s": round(elapsed, 3),
                                             **notes})
-            elif new and self._stable(new[0]):
-                path = new[0]
-                self._seen.add(path.name)
-                ident = self._identity(path)
-                try:
-                    image = read_image(path)
-                except DataError as e:
-                    self._unreadable[path.name] = ident
-                    unreadable.add(path, e)
-                    self.announce(f"{e} — put the image of {request.key} into {self.folder} "
-                                  "again")
-                    waiting_since = self.clock()
-                    continue
-                elapsed = self.clock() - t0
-                floor = self.capture.duration_per_stroke_s * self.n_strokes(request.char)
-                return CapturedWriting(image, None, float(max(floor, elapsed)),
-                                       {"image_file": str(path), "waited_s": round(elapsed, 3)})
             if self.clock() - waiting_since > self.capture.folder_timeout_s:
                 raise TBError(f"no new image in {self.folder} within "
                               f"{self.capture.folder_timeout_s:g} s for writing {request.key} "
                               "([capture] folder_timeout_s)")
             self.sleep(self.capture.folder_poll_s)
+
+    def _first(self, request: WritingRequest, path: Path, unreadable: _Unreadable):
+        """Without labels: (path, image, no notes) of the oldest new image once complete, or
+        None to keep waiting; an unreadable one is set aside and counted."""
+        if not self._stable(path):
+            return None
+        self._seen.add(path.name)
+        try:
+            return path, read_image(path), {}
+        except DataError as e:
+            unreadable.add(path, e)
+            self.announce(f"{e} — put the image of {request.key} into {self.folder} again")
+            return None
 
     def snapshot(self) -> dict[str, Any]:
         return {"seen": sorted(self._seen),
