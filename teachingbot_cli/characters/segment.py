@@ -53,6 +53,7 @@ import numpy as np
 
 from teachingbot_cli.characters import register, skeleton
 from teachingbot_cli.characters.config import SegmentationConfig
+from teachingbot_cli.characters.graph import Graph, walk_back
 from teachingbot_cli.characters.reference import ReferenceCharacter, ink_bbox
 from teachingbot_cli.characters.types import Waypoints
 from teachingbot_cli.errors import DataError
@@ -557,9 +558,9 @@ class ExtractedWriting:
 
 def _edge_costs(graph: skeleton.SkeletonGraph, node_dist: np.ndarray, sigma: float):
     """Edge lengths ℓ of the skeleton graph reweighted by ℓ·(1 + (d/σ)²)."""
-    adj = graph.edges
-    d = 0.5 * (node_dist[adj.row] + node_dist[adj.col])
-    return adj.row, adj.col, adj.data * (1.0 + (d / sigma) ** 2)
+    adj = graph.adjacency
+    d = 0.5 * (node_dist[adj.rows] + node_dist[adj.indices])
+    return adj.rows, adj.indices, adj.data * (1.0 + (d / sigma) ** 2)
 
 
 def _entry_costs(uv: np.ndarray, stroke: np.ndarray, reach: float,
@@ -608,9 +609,6 @@ def _stroke_path(graph: skeleton.SkeletonGraph, stroke: np.ndarray, sigma: float
                  reach: float) -> np.ndarray:
     """Cheapest skeleton path from near the start to near the end of a registered ``stroke``
     (node indices; empty when there is no ink near one of its halves)."""
-    from scipy import sparse
-    from scipy.sparse.csgraph import dijkstra
-
     n = graph.n
     uv = graph.uv
     dense = skeleton.resample(stroke, max(int(skeleton.polyline_length(stroke) * 2), 2))
@@ -625,11 +623,10 @@ def _stroke_path(graph: skeleton.SkeletonGraph, stroke: np.ndarray, sigma: float
     r = np.r_[rows, np.full(len(starts), src), ends]
     c = np.r_[cols, starts, np.full(len(ends), snk)]
     w = np.r_[costs, start_cost + 1e-6, end_cost + 1e-6]
-    g = sparse.csr_matrix((w, (r, c)), shape=(n + 2, n + 2))
-    dist, pred = dijkstra(g, directed=True, indices=src, return_predecessors=True)
+    dist, pred = Graph.from_edges(r, c, w, n + 2).dijkstra(src)
     if not np.isfinite(dist[snk]):
         return np.zeros(0, dtype=np.int64)
-    return skeleton.walk_back(pred, src, snk)[1:-1]
+    return walk_back(pred, src, snk)[1:-1]
 
 
 def _prolong_along_branch(graph: skeleton.SkeletonGraph, path: np.ndarray, max_px: float,
@@ -835,9 +832,6 @@ def bridge_gaps(graph: skeleton.SkeletonGraph, max_px: float, max_turn_deg: floa
     edge's length counts ``BRIDGE_COST`` times, so a path crosses a gap only when the stroke
     it follows goes that way; the ink itself is left as it is.
     """
-    from scipy import sparse
-    from scipy.sparse.csgraph import connected_components
-
     if graph.n < 2:
         return graph
     adj = graph.adjacency
@@ -845,7 +839,7 @@ def bridge_gaps(graph: skeleton.SkeletonGraph, max_px: float, max_turn_deg: floa
     ends = np.flatnonzero(deg == 1)
     if len(ends) == 0:
         return graph
-    _, piece = connected_components(adj, directed=False)
+    _, piece = adj.components()
     uv = graph.uv
     cos_max = np.cos(np.radians(max_turn_deg))
     edges: dict[tuple[int, int], float] = {}
@@ -877,8 +871,8 @@ def bridge_gaps(graph: skeleton.SkeletonGraph, max_px: float, max_turn_deg: floa
     if not edges:
         return graph
     (r, c), w = np.array(list(edges)).T, np.array(list(edges.values()))
-    extra = sparse.csr_matrix((np.r_[w, w], (np.r_[r, c], np.r_[c, r])), shape=adj.shape)
-    return skeleton.SkeletonGraph(graph.rc, (adj + extra).tocsr(), graph.shape)
+    extra = Graph.from_edges(np.r_[r, c], np.r_[c, r], np.r_[w, w], adj.n)
+    return skeleton.SkeletonGraph(graph.rc, adj.plus(extra), graph.shape)
 
 
 def _extend_ends(points: np.ndarray, ink: np.ndarray, end_radius: list[float],
@@ -956,8 +950,6 @@ def _unexplained(graph: skeleton.SkeletonGraph, radius: np.ndarray,
     With ``end_hooks`` (photos) a piece shorter than ``extra_ink_px`` that starts at a found
     stroke's end is that stroke's hook or landing blot, not extra writing.
     """
-    from scipy.sparse.csgraph import connected_components
-
     all_found = [f for f in found if f is not None]
     if graph.n == 0:
         return 0.0, [], set()
@@ -970,15 +962,15 @@ def _unexplained(graph: skeleton.SkeletonGraph, radius: np.ndarray,
     node_radius = radius[graph.rc[:, 0], graph.rc[:, 1]]
     ends = np.array([p for f in all_found for p in (f[0], f[-1])])
     idx = np.flatnonzero(far)
-    sub = graph.adjacency[idx][:, idx]
-    n_comp, labels = connected_components(sub, directed=False)
+    sub = graph.adjacency.induced(idx)
+    n_comp, labels = sub.components()
     total = 0.0
     issues: list[str] = []
     near: set[int] = set()
     for c in range(n_comp):
         members = labels == c
         nodes = idx[members]
-        length = float(sub[members][:, members].sum() / 2) + 1.0
+        length = sub.induced(np.flatnonzero(members)).total_length() / 2 + 1.0
         reach = float(d[nodes].max())
         reach_limit = max(0.6 * cfg.extra_ink_px, SPUR_REACH * float(node_radius[nodes].max()))
         if length < cfg.extra_ink_px and reach < reach_limit:

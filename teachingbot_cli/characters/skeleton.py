@@ -24,10 +24,12 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 from dataclasses import dataclass
-from functools import cache, cached_property
+from functools import cache
 from typing import Literal
 
 import numpy as np
+
+from teachingbot_cli.characters.graph import Graph, walk_back
 
 Thinning = Literal["guo_hall", "zhang_suen"]
 
@@ -119,11 +121,11 @@ def binarise(image: np.ndarray, threshold: int = 128) -> np.ndarray:
 @dataclass(frozen=True)
 class SkeletonGraph:
     """Skeleton pixels as graph nodes. ``rc[i]`` is node i's (row, col); ``uv`` its pixel
-    centre in the page frame, ``(col + ½, row + ½)``; ``adjacency`` a symmetric CSR matrix of
-    edge lengths (1 or √2)."""
+    centre in the page frame, ``(col + ½, row + ½)``; ``adjacency`` the undirected graph of
+    edge lengths (1 or √2), each edge held both ways."""
 
     rc: np.ndarray
-    adjacency: object  # scipy.sparse.csr_matrix
+    adjacency: Graph
     shape: tuple[int, int]
 
     @property
@@ -135,18 +137,11 @@ class SkeletonGraph:
         return len(self.rc)
 
     def degrees(self) -> np.ndarray:
-        return np.diff(self.adjacency.indptr)
-
-    @cached_property
-    def edges(self):  # noqa: ANN201 - a scipy.sparse.coo_matrix
-        """The adjacency as a COO matrix (row, col, data per edge), made once per graph."""
-        return self.adjacency.tocoo()
+        return self.adjacency.degrees()
 
 
 def skeleton_graph(skeleton: np.ndarray) -> SkeletonGraph:
     """The 8-neighbour graph of a skeleton image."""
-    from scipy import sparse
-
     skel = np.asarray(skeleton, dtype=bool)
     h, w = skel.shape
     index = -np.ones((h, w), dtype=np.int64)
@@ -165,27 +160,14 @@ def skeleton_graph(skeleton: np.ndarray) -> SkeletonGraph:
     r = np.concatenate(rows) if rows else np.zeros(0, np.int64)
     c = np.concatenate(cols) if cols else np.zeros(0, np.int64)
     d = np.concatenate(lens) if lens else np.zeros(0)
-    n = len(rc)
-    adj = sparse.coo_matrix((np.r_[d, d], (np.r_[r, c], np.r_[c, r])), shape=(n, n)).tocsr()
+    adj = Graph.from_edges(np.r_[r, c], np.r_[c, r], np.r_[d, d], len(rc))
     return SkeletonGraph(rc, adj, (h, w))
 
 
 def path_between(graph: SkeletonGraph, start: int, end: int) -> np.ndarray:
     """Node indices of a shortest path from ``start`` to ``end`` (empty if unconnected)."""
-    from scipy.sparse.csgraph import dijkstra
-
-    _, pred = dijkstra(graph.adjacency, indices=start, return_predecessors=True)
+    _, pred = graph.adjacency.dijkstra(start)
     return walk_back(pred, start, end)
-
-
-def walk_back(pred: np.ndarray, start: int, end: int) -> np.ndarray:
-    """Node indices start … end from a Dijkstra predecessor array (empty if unreachable)."""
-    if end != start and pred[end] < 0:
-        return np.zeros(0, dtype=np.int64)
-    out = [end]
-    while out[-1] != start:
-        out.append(int(pred[out[-1]]))
-    return np.array(out[::-1], dtype=np.int64)
 
 
 def longest_path(graph: SkeletonGraph) -> np.ndarray:
@@ -194,18 +176,16 @@ def longest_path(graph: SkeletonGraph) -> np.ndarray:
     diameter of a tree; the node farthest from it is the other. Spurs (short side branches left
     by thinning at stroke ends and corners) are thereby dropped. On a skeleton with small loops
     the sweep still returns a long simple path, which is what a stroke's centre line is."""
-    from scipy.sparse.csgraph import connected_components, dijkstra
-
     if graph.n == 0:
         return np.zeros(0, dtype=np.int64)
     if graph.n == 1:
         return np.zeros(1, dtype=np.int64)
-    _, labels = connected_components(graph.adjacency, directed=False)
+    _, labels = graph.adjacency.components()
     biggest = np.bincount(labels).argmax()
     seed = int(np.flatnonzero(labels == biggest)[0])
-    d0 = dijkstra(graph.adjacency, indices=seed)
+    d0, _ = graph.adjacency.dijkstra(seed)
     a = int(np.argmax(np.where(np.isfinite(d0), d0, -1)))
-    d1, pred = dijkstra(graph.adjacency, indices=a, return_predecessors=True)
+    d1, pred = graph.adjacency.dijkstra(a)
     b = int(np.argmax(np.where(np.isfinite(d1), d1, -1)))
     return walk_back(pred, a, b)
 
@@ -400,8 +380,6 @@ def straighten_ends(graph: SkeletonGraph, path: np.ndarray, radius: np.ndarray,
     length ``≥ sibling_ratio·ℓ_a`` is swapped for that sibling. ``radius`` is the distance
     transform of the stroke mask (px).
     """
-    from scipy.sparse.csgraph import dijkstra
-
     path = np.asarray(path, dtype=np.int64)
     if len(path) < 3:
         return path
@@ -409,7 +387,7 @@ def straighten_ends(graph: SkeletonGraph, path: np.ndarray, radius: np.ndarray,
     uv = graph.uv
     for _side in (0, 1):
         a, b = int(path[0]), int(path[-1])
-        _, pred = dijkstra(graph.adjacency, indices=b, return_predecessors=True)
+        _, pred = graph.adjacency.dijkstra(b)
         position = {int(n): k for k, n in enumerate(path)}
         best: tuple[float, np.ndarray] | None = None
         for e in ends:

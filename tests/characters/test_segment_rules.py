@@ -468,11 +468,19 @@ def _node(graph, r, c):
     return int(np.flatnonzero((graph.rc[:, 0] == r) & (graph.rc[:, 1] == c))[0])
 
 
+def _edges(graph):
+    """{(i, j): length} of every edge i → j of a skeleton graph."""
+    adj = graph.adjacency
+    return {(int(i), int(j)): float(w) for i, j, w in zip(adj.rows, adj.indices, adj.data,
+                                                          strict=True)}
+
+
 def _added(before, after):
     """The edges a bridging added: {(i, j): length} with i < j."""
-    extra = (after.adjacency - before.adjacency).tocoo()
-    return {(int(i), int(j)): float(w) for i, j, w in zip(extra.row, extra.col, extra.data,
-                                                          strict=True) if i < j and w}
+    old = _edges(before)
+    new = _edges(after)
+    assert all(new[e] == w for e, w in old.items())
+    return {e: w for e, w in new.items() if e[0] < e[1] and e not in old}
 
 
 def test_facing_ends_across_a_gap_are_joined_by_an_edge_of_twice_its_length():
@@ -481,7 +489,8 @@ def test_facing_ends_across_a_gap_are_joined_by_an_edge_of_twice_its_length():
     for max_px in (8.0, 10.0):
         b = segment.bridge_gaps(g, max_px)
         assert _added(g, b) == {pair: 2 * 8.0}
-        assert (b.adjacency != b.adjacency.T).nnz == 0
+        edges = _edges(b)
+        assert edges == {(j, i): w for (i, j), w in edges.items()}
         np.testing.assert_array_equal(b.rc, g.rc)
         assert b.shape == g.shape
     assert _added(g, segment.bridge_gaps(g, 7.9)) == {}
