@@ -60,13 +60,14 @@ def tb(monkeypatch):
     """Run ``tb`` in-process: ``tb("characters", "list")`` → CliResult."""
     from typer.testing import CliRunner
 
-    from teachingbot_cli.cli import app
+    from teachingbot_cli.cli import app_for
 
     monkeypatch.setenv("TB_CHARACTER_DATA", str(FIXTURE_DATA))
     monkeypatch.setenv("COLUMNS", "200")
 
     def run(*args: str, input: str | None = None) -> CliResult:
-        result = CliRunner().invoke(app, list(args), input=input, catch_exceptions=False)
+        result = CliRunner().invoke(app_for(list(args)), list(args), input=input,
+                                    catch_exceptions=False)
         return CliResult(result.exit_code, result.stdout, result.stderr)
 
     return run

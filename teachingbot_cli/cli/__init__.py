@@ -20,22 +20,25 @@ from typer.core import TyperGroup
 from teachingbot_cli.cli.console import err_console
 from teachingbot_cli.errors import StorageError, TBError, describe_os_error
 
-# One module per command group; each defines ``register(app)``.
-COMMAND_MODULES = (
-    "data",
-    "characters",
-    "sheet",
-    "style",
-    "robot",
-    "learner",
-    "participants",
-    "session",
-    "analyze",
-    "view",
-    "plan",
-    "sweep",
-    "bench",
-)
+# The top-level commands and the module that registers each (one module per command group;
+# each defines ``register(app)``). A call builds only the group it invokes.
+COMMANDS = {
+    "data": "data",
+    "characters": "characters",
+    "sheet": "sheet",
+    "style": "style",
+    "robot": "robot",
+    "learner": "learner",
+    "participants": "participants",
+    "session": "session",
+    "analyze": "analyze",
+    "export": "analyze",
+    "view": "view",
+    "plan": "plan",
+    "sweep": "sweep",
+    "bench": "bench",
+}
+COMMAND_MODULES = tuple(dict.fromkeys(COMMANDS.values()))
 
 
 def _usage_error_types() -> tuple[type[BaseException], ...]:
@@ -112,17 +115,6 @@ class _Group(TyperGroup):
             raise typer.Exit(1) from None
 
 
-app = typer.Typer(
-    cls=_Group,
-    name="tb",
-    help="TeachingBot: teach Chinese handwriting with a Franka FR3, and run the study around it.",
-    no_args_is_help=True,
-    pretty_exceptions_enable=False,
-    add_completion=False,
-    rich_markup_mode="rich",
-)
-
-
 def _print_version(value: bool) -> None:
     if value:
         from teachingbot_cli import __version__
@@ -131,7 +123,6 @@ def _print_version(value: bool) -> None:
         raise typer.Exit()
 
 
-@app.callback()
 def _root(
     data: str | None = typer.Option(
         None,
@@ -150,10 +141,54 @@ def _root(
         os.environ["TB_CHARACTER_DATA"] = data
 
 
-for _name in COMMAND_MODULES:
-    importlib.import_module(f"teachingbot_cli.cli.{_name}").register(app)
+def make_app(modules: tuple[str, ...] = COMMAND_MODULES) -> typer.Typer:
+    """The ``tb`` application with the commands of ``modules`` (by default all of them)."""
+    root = typer.Typer(
+        cls=_Group,
+        name="tb",
+        help="TeachingBot: teach Chinese handwriting with a Franka FR3, and run the study "
+        "around it.",
+        no_args_is_help=True,
+        pretty_exceptions_enable=False,
+        add_completion=False,
+        rich_markup_mode="rich",
+    )
+    root.callback()(_root)
+    for name in modules:
+        importlib.import_module(f"teachingbot_cli.cli.{name}").register(root)
+    return root
+
+
+def _invoked(argv: list[str]) -> str | None:
+    """The top-level command a command line invokes (None if it names none: the root's own
+    help, its version, or a mistyped command, for which click lists or suggests them all)."""
+    k = 0
+    while k < len(argv):
+        arg = argv[k]
+        if arg == "--data":
+            k += 2
+        elif arg.startswith("-"):
+            k += 1
+        else:
+            return arg if arg in COMMANDS else None
+    return None
+
+
+def __getattr__(name: str):  # noqa: ANN202 - ``app``: every command, built on first use
+    if name == "app":
+        globals()["app"] = full = make_app()
+        return full
+    raise AttributeError(name)
+
+
+def app_for(argv: list[str]) -> typer.Typer:
+    """The application for the command line ``argv``: the invoked command's group only
+    (importing and building all thirteen costs a tenth of a second of every call), or all of
+    them when it names none."""
+    command = _invoked(argv)
+    return make_app((COMMANDS[command],) if command else COMMAND_MODULES)
 
 
 def main() -> None:
     """Console-script entry point."""
-    sys.exit(app())
+    sys.exit(app_for(sys.argv[1:])())

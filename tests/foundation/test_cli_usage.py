@@ -51,3 +51,40 @@ def test_an_option_with_choices_lists_them(tb):
     res = tb("participants", "new", "--help")
     rows = _option_rows(res.stdout)
     assert "simulated|human" in rows["--kind"], res.stdout
+
+
+def test_each_command_is_built_from_the_module_that_registers_it():
+    """A call builds only the group it invokes (``app_for``): the table of which module
+    registers which command must be what the modules register."""
+    import typer
+
+    from teachingbot_cli import cli
+
+    full = typer.main.get_command(cli.make_app())
+    assert sorted(full.commands) == sorted(cli.COMMANDS)
+    for module in cli.COMMAND_MODULES:
+        built = typer.main.get_command(cli.make_app((module,)))
+        assert sorted(built.commands) == sorted(n for n, m in cli.COMMANDS.items() if m == module)
+
+
+@pytest.mark.parametrize("argv, command", [
+    (["characters", "extract", "x.png"], "characters"),
+    (["--data", "characters", "sheet", "make"], "sheet"),  # --data takes a value
+    (["--data=d.tgz", "export", "runs"], "export"),
+    (["--version"], None), ([], None), (["sesion"], None), (["--help"], None),
+])
+def test_the_invoked_command_is_found_past_the_root_options(argv, command):
+    from teachingbot_cli import cli
+
+    assert cli._invoked(argv) == command
+    built = cli.app_for(argv)
+    names = {c.name for c in built.registered_groups} | {c.name for c in built.registered_commands}
+    assert names == ({n for n, m in cli.COMMANDS.items() if m == cli.COMMANDS[command]}
+                     if command else set(cli.COMMANDS))
+
+
+def test_the_root_help_lists_every_command(tb):
+    res = tb("--help")
+    assert res.exit_code == 0
+    for name in ("characters", "session", "analyze", "export", "sweep", "bench"):
+        assert name in res.stdout
