@@ -20,7 +20,7 @@ PACKAGE_DIR = Path(__file__).resolve().parent
 
 KERNEL_SOURCES = ("control/controller.py", "control/safety.py", "robot/interface.py",
                   "robot/mujoco_sim.py", "robot/fr3.py", "style/em.py", "learner/hand.py",
-                  "characters/icp_kernel.py")
+                  "characters/icp_kernel.py", "characters/graph_kernel.py")
 """Every file that defines a compiled kernel or a layout one compiles in."""
 
 
@@ -41,3 +41,12 @@ def configure() -> None:
     config = sys.modules.get("numba.core.config")
     if config is not None:  # numba was imported first: it has read its settings already
         config.CACHE_DIR = folder
+
+
+def numba_loaded() -> bool:
+    """Whether numba is imported already and compiling (not ``NUMBA_DISABLE_JIT``). The
+    character code's optional kernels are used only then: the study's process loads numba for
+    its 1 kHz kernels anyway, a single ``tb characters extract`` would pay more for importing it
+    than the compiled loops save on one photo."""
+    numba = sys.modules.get("numba")
+    return numba is not None and not numba.config.DISABLE_JIT

@@ -13,7 +13,9 @@ whichever version of SciPy is installed (SciPy before 1.16 broke ties by a Fibon
 order): Dijkstra takes nodes in the order of their distance and, at equal distance, the
 highest index first; it scans a node's edges in the order of their columns and keeps the first
 of equally short ways to reach a node. Pieces are numbered by their lowest node. Both are
-tested against SciPy on graphs full of ties (tests/characters/test_graph.py).
+tested against SciPy on graphs full of ties (tests/characters/test_graph.py). Where numba is
+loaded already (the study's process) the two run compiled (:mod:`.graph_kernel`), with the
+same results.
 """
 
 from __future__ import annotations
@@ -23,8 +25,19 @@ from functools import cached_property
 
 import numpy as np
 
+from teachingbot_cli.jit_cache import numba_loaded
+
 UNREACHED = -9999
 """A predecessor where there is none (the source, or a node not reached): SciPy's value."""
+
+
+def _compiled():
+    """:mod:`.graph_kernel` where numba is loaded already (the study's process), else None."""
+    if not numba_loaded():
+        return None
+    from teachingbot_cli.characters import graph_kernel
+
+    return graph_kernel
 
 
 class Graph:
@@ -104,6 +117,9 @@ class Graph:
         """Shortest distances from ``source`` to every node (∞ where unreachable) and each
         node's predecessor on its shortest path (:data:`UNREACHED` for the source and the
         unreached). Edge lengths must not be negative."""
+        kernel = _compiled()
+        if kernel is not None:
+            return kernel.dijkstra(self.indptr, self.indices, self.data, self.n, int(source))
         indptr, indices, data = self._lists
         dist = [np.inf] * self.n
         pred = [UNREACHED] * self.n
@@ -126,27 +142,31 @@ class Graph:
 
     def components(self) -> tuple[int, np.ndarray]:
         """Connected pieces, edges taken both ways: their number and each node's piece, the
-        pieces numbered in the order of their lowest node."""
-        indptr, indices, _ = self._lists
-        into: list[list[int]] = [[] for _ in range(self.n)]
-        for v in range(self.n):  # the edges arriving at each node, for the reverse direction
-            for j in range(indptr[v], indptr[v + 1]):
-                into[indices[j]].append(v)
-        labels = [-1] * self.n
-        count = 0
-        for seed in range(self.n):
-            if labels[seed] >= 0:
-                continue
-            labels[seed] = count
-            stack = [seed]
-            while stack:
-                v = stack.pop()
-                for w in indices[indptr[v]:indptr[v + 1]] + into[v]:
-                    if labels[w] < 0:
-                        labels[w] = count
-                        stack.append(w)
-            count += 1
-        return count, np.array(labels, dtype=np.int32)
+        pieces numbered in the order of their lowest node.
+
+        Each node takes the lowest label among its neighbours' and its own, and each label the
+        label of the node it names (pointer jumping), until nothing changes: then every node
+        holds the lowest node of its piece."""
+        kernel = _compiled()
+        if kernel is not None:
+            return kernel.components(self.indptr, self.indices, self.n)
+        label = np.arange(self.n, dtype=np.int64)
+        a, b = self.rows, self.indices
+        while True:
+            low = np.minimum(label[a], label[b])
+            new = label.copy()
+            np.minimum.at(new, a, low)
+            np.minimum.at(new, b, low)
+            while True:
+                jumped = new[new]
+                if np.array_equal(jumped, new):
+                    break
+                new = jumped
+            if np.array_equal(new, label):
+                break
+            label = new
+        lowest, pieces = np.unique(label, return_inverse=True)
+        return len(lowest), pieces.astype(np.int32)
 
 
 def walk_back(pred: np.ndarray, start: int, end: int) -> np.ndarray:

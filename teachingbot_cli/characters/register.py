@@ -25,12 +25,12 @@ axis against the other by more than ``MAX_ANISOTROPY`` or rotates by more than
 
 from __future__ import annotations
 
-import sys
 from dataclasses import dataclass
 
 import numpy as np
 
 from teachingbot_cli.characters.types import Waypoints
+from teachingbot_cli.jit_cache import numba_loaded
 
 ITERATIONS = 40
 CAUCHY_PX = 3.0
@@ -153,8 +153,7 @@ def _compiled():
     make the 270 registrations of a session cheap; a single photo (``tb characters extract``)
     would spend more on importing numba than it saves, so it runs the numpy functions here.
     The two differ by float rounding only (tests/characters/test_register.py)."""
-    numba = sys.modules.get("numba")
-    if numba is None or numba.config.DISABLE_JIT:
+    if not numba_loaded():
         return None
     from teachingbot_cli.characters import icp_kernel
 

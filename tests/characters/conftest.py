@@ -31,10 +31,11 @@ def random_lines(rng: np.random.Generator, shape: tuple[int, int], fewest: int, 
     return u8
 
 
-def compiled_or_numpy(request, monkeypatch, compiled) -> str:
-    """For a fixture with params ``["compiled", "numpy"]``: the registration's compiled loops
+def compiled_or_numpy(request, monkeypatch, compiled, owner=None) -> str:
+    """For a fixture with params ``["compiled", "numpy"]``: a module's compiled loops
     (``compiled()``, the module's own check, must then find them; skipped when numba's JIT is
-    disabled) or its numpy ones (``register._compiled`` made to find none)."""
+    disabled) or its plain ones (``owner._compiled`` made to find none; by default the
+    registration's, ``register._compiled``)."""
     from teachingbot_cli.characters import register
 
     if request.param == "compiled":
@@ -44,5 +45,5 @@ def compiled_or_numpy(request, monkeypatch, compiled) -> str:
             pytest.skip("numba's JIT is disabled (NUMBA_DISABLE_JIT): no compiled loops to test")
         assert compiled() is not None
     else:
-        monkeypatch.setattr(register, "_compiled", lambda: None)
+        monkeypatch.setattr(owner or register, "_compiled", lambda: None)
     return request.param

@@ -7,8 +7,19 @@ import pytest
 from scipy import sparse
 from scipy.sparse import csgraph
 
-from teachingbot_cli.characters import skeleton
+from teachingbot_cli.characters import graph, skeleton
 from teachingbot_cli.characters.graph import UNREACHED, Graph, walk_back
+
+
+@pytest.fixture(params=["compiled", "numpy"])
+def search(request, monkeypatch):
+    """The searches compiled (numba loaded: the study's process) or in plain Python and NumPy
+    (``tb characters extract``)."""
+    import numba  # noqa: F401 - loaded, as in the study's process
+
+    from tests.characters.conftest import compiled_or_numpy
+
+    return compiled_or_numpy(request, monkeypatch, graph._compiled, graph)
 
 
 def _scipy(g: Graph):
@@ -53,7 +64,7 @@ def test_from_edges_is_scipys_csr_duplicates_summed(kind):
 
 
 @pytest.mark.parametrize("kind", sorted(WEIGHTS))
-def test_dijkstra_is_scipys_distances_and_predecessors(kind):
+def test_dijkstra_is_scipys_distances_and_predecessors(kind, search):
     rng = np.random.default_rng(2)
     for n, m in ((2, 1), (30, 90), (200, 1200)):
         g = Graph.from_edges(*_random_edges(rng, n, m, WEIGHTS[kind](rng)), n)
@@ -66,7 +77,7 @@ def test_dijkstra_is_scipys_distances_and_predecessors(kind):
             assert pred.dtype == ref_p.dtype
 
 
-def test_dijkstra_on_skeleton_grids_returns_scipys_path_among_equal_ones():
+def test_dijkstra_on_skeleton_grids_returns_scipys_path_among_equal_ones(search):
     rng = np.random.default_rng(3)
     ties = 0
     for _ in range(20):
@@ -88,7 +99,7 @@ def test_dijkstra_on_skeleton_grids_returns_scipys_path_among_equal_ones():
     assert ties > 1000
 
 
-def test_components_are_scipys_labels():
+def test_components_are_scipys_labels(search):
     rng = np.random.default_rng(4)
     for n, m in ((1, 0), (3, 0), (40, 25), (300, 280)):
         r, c, w = _random_edges(rng, n, m, WEIGHTS["integers"](rng))
@@ -125,7 +136,7 @@ def test_induced_plus_and_total_length_are_scipys():
     np.testing.assert_array_equal(both.data, ref_both.data)
 
 
-def test_walk_back_follows_predecessors_and_is_empty_when_unreached():
+def test_walk_back_follows_predecessors_and_is_empty_when_unreached(search):
     g = Graph.from_edges([0, 1, 2], [1, 2, 3], [1.0, 1.0, 1.0], 5)
     dist, pred = g.dijkstra(0)
     np.testing.assert_array_equal(walk_back(pred, 0, 3), [0, 1, 2, 3])
