@@ -223,6 +223,13 @@ def reference_for(protocol, char: str, source: CharacterSource | None = None
     return load_reference(char, source, c.n_waypoints, c.image_size, c.extraction)
 
 
+def stroke_counts(chars, source: CharacterSource | None = None) -> dict[str, int]:
+    """Each character's number of strokes, read from the data (a reference's ``n_strokes``,
+    without rendering and extracting it: what planning and checking a study need)."""
+    src = source if source is not None else default_source()
+    return {c: src.get(c).n_strokes for c in chars}
+
+
 def page_for(protocol) -> Page:
     """The protocol's page mapping for its image size."""
     return Page.from_config(protocol.page, protocol.characters.image_size)

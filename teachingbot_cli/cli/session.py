@@ -76,7 +76,7 @@ def register(root: typer.Typer) -> None:
         of block orders so far; runs nothing."""
         from rich.table import Table
 
-        from teachingbot_cli.characters.reference import reference_for
+        from teachingbot_cli.characters.reference import stroke_counts
         from teachingbot_cli.study.assignment import assign, balance, cycle_length
         from teachingbot_cli.study.participants import check_slots, load_participant
         from teachingbot_cli.study.protocol import load_protocol
@@ -87,7 +87,7 @@ def register(root: typer.Typer) -> None:
         if missing is not None:
             check_slots([missing])  # raises: no slot, and which one is free
         s = proto.study
-        counts = {c: reference_for(proto, c).n_strokes for c in proto.characters.set}
+        counts = stroke_counts(proto.characters.set)
         plans = [assign(p.id, p.slot, proto.characters.set, counts, s.methods, s.seed,
                         s.counterbalance, s.block_order) for p in people]
         bal = balance({p.id: p.slot for p in people}, s.methods, s.counterbalance)

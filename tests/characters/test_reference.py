@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from teachingbot_cli.characters.page import Page
-from teachingbot_cli.characters.reference import load_reference, share_waypoints
+from teachingbot_cli.characters.reference import load_reference, share_waypoints, stroke_counts
 from teachingbot_cli.characters.validate import check_reference
 from teachingbot_cli.errors import ConfigError, DataError
 
@@ -19,11 +19,14 @@ KNOWN_DATA_QUIRKS = {("目", 1)}
 
 
 def test_study_set_stroke_counts_come_from_the_data(paper_protocol, char_source):
-    counts = {c: char_source.get(c).n_strokes for c in paper_protocol.characters.set}
+    counts = stroke_counts(paper_protocol.characters.set, char_source)
+    assert counts == {c: load_reference(c, char_source).n_strokes for c in counts}
     assert counts == {"一": 1, "乙": 1, "丨": 1, "二": 2, "十": 2, "人": 2, "大": 3, "口": 3,
                       "山": 3, "王": 4, "木": 4, "日": 4, "田": 5, "白": 5, "目": 5}
     by_count = sorted(counts.values())
     assert by_count == [1, 1, 1, 2, 2, 2, 3, 3, 3, 4, 4, 4, 5, 5, 5]
+    with pytest.raises(DataError, match="'龘' is not in"):
+        stroke_counts("口龘", char_source)
 
 
 @pytest.mark.parametrize("lengths, n, minimum, expected", [
