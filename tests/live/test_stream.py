@@ -171,6 +171,7 @@ class _LoopElsewhere:
         from teachingbot_cli.control.controller import LoopArrays, _run, loop_length
 
         arrays = LoopArrays.allocate(loop_length(settings, self.robot, n_ticks))
+        arrays.reset()  # before anyone watches, as robot.franka does: no row written yet
         out = {}
         loop = threading.Thread(target=lambda: out.update(g=_run(
             self.robot, ref, n_ticks, None, settings, transparent, False, arrays)))
