@@ -7,7 +7,6 @@ import io
 import json
 import subprocess
 import sys
-import tempfile
 import time
 from pathlib import Path
 
@@ -88,6 +87,15 @@ def _session(args, **kw):
                             env=env, **kw)
 
 
+def _maps_loop_file(pid: int) -> bool:
+    """Whether process ``pid`` has a guided writing's loop arrays mapped (``robot.franka``'s
+    ``tb-fr3-loop-*`` file): this session's loop, not another program's on the same machine."""
+    try:
+        return "tb-fr3-loop-" in Path(f"/proc/{pid}/maps").read_text()
+    except OSError:
+        return False
+
+
 def _check_guided(path: Path) -> None:
     from teachingbot_cli.record.reader import read_writing
 
@@ -107,11 +115,9 @@ def test_kill_the_simulator_mid_writing_then_resume(sim_server, lab_file, tmp_pa
     args = ["--robot", f"franka:{sim_server.host}", "--lab", str(lab_file), "--out", str(out)]
     proc = _session(args)
     folder = out / "fr3-tiny" / "P0-1"
-    shm = Path("/dev/shm") if Path("/dev/shm").is_dir() else Path(tempfile.gettempdir())
-    before = set(shm.glob("tb-fr3-loop-*"))
     deadline = time.monotonic() + 240
     while time.monotonic() < deadline and proc.poll() is None:
-        if set(shm.glob("tb-fr3-loop-*")) - before:  # a guided writing's 1 kHz loop started
+        if _maps_loop_file(proc.pid):  # a guided writing's 1 kHz loop started
             break
         time.sleep(0.02)
     assert proc.poll() is None, proc.communicate()
