@@ -87,7 +87,8 @@ _libmujoco_loaded = False
 
 
 def _load_libmujoco() -> None:
-    """Make MuJoCo's C symbols visible to compiled code: the very library the bindings use."""
+    """Make MuJoCo's C symbols visible to compiled code: the very library the bindings use; and
+    turn MuJoCo's built-in profiler off (``_profiler_off``)."""
     global _libmujoco_loaded
     if _libmujoco_loaded:
         return
@@ -103,7 +104,18 @@ def _load_libmujoco() -> None:
     if not libs:
         raise RobotFault(f"no MuJoCo library beside the mujoco package in {folder}")
     llvmlite.binding.load_library_permanently(str(libs[0]))
+    _profiler_off(str(libs[0]))
     _libmujoco_loaded = True
+
+
+def _profiler_off(library: str) -> None:
+    """Clear ``mjcb_time``: MuJoCo profiles each step (``MjData.timer``) when that callback is
+    set, and the Python bindings set it when they are imported. The profiler reads the clock
+    about thirty times a step, ~1.3 µs of this scene's ~6 µs; nothing reads its statistics
+    here. Only the timing statistics change, never the physics."""
+    import ctypes
+
+    ctypes.c_void_p.in_dll(ctypes.CDLL(library), "mjcb_time").value = None
 
 
 @intrinsic
