@@ -44,7 +44,8 @@ from dataclasses import dataclass, field
 from typing import Protocol
 
 import numpy as np
-from numba import njit
+from numba import carray, njit, types
+from numba.extending import intrinsic, overload
 
 from teachingbot_cli.characters.types import PenPath
 from teachingbot_cli.control import safety as sf
@@ -175,6 +176,34 @@ _ZERO3 = np.zeros(3)
 
 
 # ----------------------------------------------------------------------------- compiled parts
+def mat_view(a, offset, rows, cols):
+    """``a[offset:offset + rows·cols]`` as a ``(rows, cols)`` matrix (a view). Compiled, the
+    same view is made without numba's reshape, which calls a C helper each time (~30–50 ns;
+    a tick and its physics step made eight): :func:`_mat_view_compiled`."""
+    return a[offset:offset + rows * cols].reshape(rows, cols)
+
+
+@intrinsic
+def _f64_at(typingctx, address):
+    """The address (int) as a float64 pointer, for ``carray``."""
+    def codegen(context, builder, signature, args):
+        return builder.inttoptr(args[0], context.get_value_type(signature.return_type))
+    return types.CPointer(types.float64)(types.intp), codegen
+
+
+@overload(mat_view)
+def _mat_view_compiled(a, offset, rows, cols):
+    """:func:`mat_view` in compiled code: the matrix over the vector's own memory."""
+    if not (isinstance(a, types.Array) and a.ndim == 1 and a.dtype == types.float64):
+        return None
+
+    def impl(a, offset, rows, cols):
+        if a.strides[0] != 8 or offset < 0 or offset + rows * cols > a.shape[0]:
+            raise ValueError("mat_view: needs a contiguous float64 vector holding the matrix")
+        return carray(_f64_at(a.ctypes.data + 8 * offset), (rows, cols))
+    return impl
+
+
 @njit(cache=True)
 def _log_row(log, t, x, vel, xd, vd, kd, bd, fhat, tau, mode):
     """One row of the 1 kHz log, in the L_* column layout (mode 0 law, 1 stopping, 2 fading)."""
@@ -266,12 +295,12 @@ def tick(k, s, ref, p, mem, events, logs, tau, w):
     dq = s[S_DQ:S_DQ + n]
     tau_j = s[S_TAU:S_TAU + n]
     x = s[S_POS:S_POS + 3]
-    rot = s[S_ROT:S_ROT + 9].reshape(3, 3)
+    rot = mat_view(s, S_ROT, 3, 3)
     vel = s[S_VEL:S_VEL + 6]
-    jac = s[S_JAC:S_JAC + 6 * n].reshape(6, n)
+    jac = mat_view(s, S_JAC, 6, n)
     cor = s[S_COR:S_COR + n]
     grav = s[S_GRAV:S_GRAV + n]
-    mass = s[S_MASS:S_MASS + n * n].reshape(n, n)
+    mass = mat_view(s, S_MASS, n, n)
     tau_prev = mem[M_TAU_PREV:M_TAU_PREV + n]
     step = p[P_DTAU_STEP]
     add_g = p[P_ADD_GRAVITY] > 0.0
@@ -425,7 +454,7 @@ def tick(k, s, ref, p, mem, events, logs, tau, w):
     wrench = w[W_VEC6B:W_VEC6B + 6]
     for a in range(3):
         wrench[a] = -kd[a] * e[a] - bd[a] * (vel[a] - vd[a])
-    rd = mem[M_RD:M_RD + 9].reshape(3, 3)
+    rd = mat_view(mem, M_RD, 3, 3)
     # e_o = ½ Σ_i r_i × r_d,i (columns): points from the current towards the held orientation
     for a in range(3):
         b_ = (a + 1) % 3

@@ -38,7 +38,7 @@ from numba import carray, njit, types
 from numba.extending import intrinsic
 
 from teachingbot_cli.control.config import RobotConfig, SceneConfig
-from teachingbot_cli.control.controller import DONE, M_R, P_DT, RUNNING, tick
+from teachingbot_cli.control.controller import DONE, M_R, P_DT, RUNNING, mat_view, tick
 from teachingbot_cli.errors import RobotFault
 from teachingbot_cli.robot.interface import HAND_FAILED, N_JOINTS, STATE_LAYOUT, RobotState
 from teachingbot_cli.robot.model import HANDLE_SITE, JOINT_NAMES, TIP_SITE, PinocchioArm, fr3_limits
@@ -161,7 +161,7 @@ def _pre_step(tau, hand_ws, buf, tip_w, handle_w, com_w, passive_g, passive_d, c
     for i in range(n):
         ctrl[i] = tau[i]
         tau_passive[i] = passive_g[i] + passive_d[i]
-    rot = consts[C_ROT:C_ROT + 9].reshape(3, 3)
+    rot = mat_view(consts, C_ROT, 3, 3)
     f_n = truth[5]
     fx = 0.0
     fy = 0.0
@@ -203,10 +203,10 @@ def _post_step(qpos, qvel, qfrc_act, qfrc_con, qfrc_bias, touch, tau_passive, ti
                anchors, axes, body_com, mass_full, contact_known, consts, buf, truth):
     """τ_J of the finished step, then the new state (into the RobotState buffer ``buf``)."""
     n = N_JOINTS
-    rot = consts[C_ROT:C_ROT + 9].reshape(3, 3)
+    rot = mat_view(consts, C_ROT, 3, 3)
     origin = consts[C_ORIGIN:C_ORIGIN + 3]
     grav_w = consts[C_GRAVITY:C_GRAVITY + 3]
-    s_jac = buf[S_JAC:S_JAC + 6 * n].reshape(6, n)
+    s_jac = mat_view(buf, S_JAC, 6, n)
     f_n = touch if touch > 0.0 else 0.0
     # tau_J = actuator + passive (gravcomp, damping) + joint friction; the constraint force minus
     # the contact's share J_zᵀ f_n is the friction (with the previous state's Jacobian)
@@ -286,7 +286,7 @@ def _physics_step(tau, hand_ws, buf, truth, consts, own, addr, observe):
         own[B_WARNINGS] = seen
         return DIVERGED
     if observe:
-        mass = own[B_MASS:B_MASS + n * n].reshape(n, n)
+        mass = mat_view(own, B_MASS, n, n)
         _mj_fullM(addr[A_MODEL], addr[A_DATA], mass.ctypes.data)
         _post_step(carray(_f64_at(addr[A_QPOS]), n), carray(_f64_at(addr[A_QVEL]), n),
                    carray(_f64_at(addr[A_ACT]), n), carray(_f64_at(addr[A_CON]), n),
