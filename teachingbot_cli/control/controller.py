@@ -797,8 +797,9 @@ def _run(robot: Robot, ref: np.ndarray, n_ticks: int, hand: Hand | None, setting
     hand_fault = ""  # what the hand model raised
     robot_fault = ""  # what the robot raised (in a tick, or ending torque control)
     k = 0
-    # compile (or load the cached build) before the robot's control starts, on copies
-    tick(0, np.zeros(STATE_SIZE), ref, p, mem.copy(), events.copy(), log.copy(), tau.copy(),
+    # compile (or load the cached build) before the robot's control starts, on copies (tick 0
+    # writes the log's first row only: a copy of that row, not of the whole log)
+    tick(0, np.zeros(STATE_SIZE), ref, p, mem.copy(), events.copy(), log[:1].copy(), tau.copy(),
          w.copy())
     gc_was_enabled = gc.isenabled()
     gc.disable()  # no collector pauses inside a writing (the loop allocates no containers)
