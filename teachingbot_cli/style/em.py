@@ -29,6 +29,9 @@ from numba import njit
 
 LOG_2PI = math.log(2.0 * math.pi)
 EPS = float(np.finfo(np.float64).eps)
+UNDERFLOW = -746.0
+"""Below this, exp underflows to exactly 0 (its smallest non-zero result is exp(−744.44), and
+exp(u) < half of it from u = −745.14 on)."""
 
 OK, NOT_PD = 0, 1
 """Status codes of :func:`em_full`: fitted, or a component's covariance lost positive definiteness."""
@@ -114,11 +117,15 @@ def _e_step(xt, weights, means, pchol, logdet, resp, s, q, top, acc):
         for i in range(n):
             if row[i] > top[i]:
                 top[i] = row[i]
+    # exp(u) = 0 exactly for u <= UNDERFLOW: the call is skipped there (adding 0 to the sum,
+    # which starts at +0 and only grows, changes nothing); NaN still goes through exp
     acc[:] = 0.0
     for z in range(z_n):
         row = resp[z]
         for i in range(n):
-            acc[i] += math.exp(row[i] - top[i])
+            u = row[i] - top[i]
+            if not u <= UNDERFLOW:
+                acc[i] += math.exp(u)
     total = 0.0
     for i in range(n):
         norm = top[i] + math.log(acc[i])
@@ -127,7 +134,8 @@ def _e_step(xt, weights, means, pchol, logdet, resp, s, q, top, acc):
     for z in range(z_n):
         row = resp[z]
         for i in range(n):
-            row[i] = math.exp(row[i] - top[i])
+            u = row[i] - top[i]
+            row[i] = 0.0 if u <= UNDERFLOW else math.exp(u)
     return total / n
 
 
