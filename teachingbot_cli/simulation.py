@@ -107,7 +107,7 @@ def make_participant(participant, protocol, *, capture: str | None = None,
 def human_parts(participant, protocol, kind: str, robot: str | None, operator=None,
                 lab: str | None = None) -> ParticipantParts:
     """A person: images the operator gives, images in a watched folder, or the robot's pen."""
-    from teachingbot_cli.characters.reference import reference_for
+    from teachingbot_cli.characters.reference import stroke_counts
     from teachingbot_cli.study.operator import ConsoleOperator
     from teachingbot_cli.study.sources import PromptedImages, WatchedFolder
 
@@ -115,7 +115,7 @@ def human_parts(participant, protocol, kind: str, robot: str | None, operator=No
     factory = robot_factory(protocol, robot, lab)
 
     def n_strokes(char: str) -> int:
-        return reference_for(protocol, char).n_strokes
+        return stroke_counts(char)[char]
 
     if kind == "simulated":
         raise TBError(f"participant {participant.id} is a person: choose how writings are "

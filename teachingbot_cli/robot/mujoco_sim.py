@@ -115,7 +115,10 @@ def _profiler_off(library: str) -> None:
     here. Only the timing statistics change, never the physics."""
     import ctypes
 
-    ctypes.c_void_p.in_dll(ctypes.CDLL(library), "mjcb_time").value = None
+    try:
+        ctypes.c_void_p.in_dll(ctypes.CDLL(library), "mjcb_time").value = None
+    except ValueError:  # a MuJoCo without the callback: nothing to turn off
+        pass
 
 
 @intrinsic

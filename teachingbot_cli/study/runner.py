@@ -172,10 +172,10 @@ def plan_jobs(protocol_path: str | Path, participant_paths: Sequence[str | Path]
         raise TBError(f"participant {dup} is given twice")
     if not participants:
         raise TBError("no participants given: use --participant FILE or --participants DIR")
-    from teachingbot_cli.characters.reference import reference_for
+    from teachingbot_cli.characters.reference import stroke_counts
     from teachingbot_cli.study.assignment import stroke_groups
 
-    counts = {c: reference_for(protocol, c).n_strokes for c in protocol.characters.set}
+    counts = stroke_counts(protocol.characters.set)
     stroke_groups(protocol.characters.set, counts, len(protocol.study.methods))
     from teachingbot_cli.record.manifest import MANIFEST_NAME
     from teachingbot_cli.study.session import session_folder
