@@ -526,7 +526,11 @@ def find_box(darkness: np.ndarray) -> np.ndarray | None:
     """The printed writing box in an (upright, roughly rectified) picture given as its
     darkness, 0–255 (for lines of any colour, the darkest channel's: ``print_darkness``):
     the largest roughly square four-sided outline of thin lines, its corners refined by
-    line fits (TL, TR, BR, BL; continuous px), or None."""
+    line fits (TL, TR, BR, BL; continuous px), or None.
+
+    When no outline closes (a faint or blurred print broken into dashes by the threshold, a
+    side in a shadow), the box is looked for among the map's straight lines
+    (:func:`_square_of_lines`)."""
     import cv2
 
     h, w = darkness.shape
@@ -535,6 +539,116 @@ def find_box(darkness: np.ndarray) -> np.ndarray | None:
     bw = cv2.adaptiveThreshold(dark8, 255, cv2.ADAPTIVE_THRESH_MEAN_C, cv2.THRESH_BINARY,
                                31, -12)
     bw = cv2.morphologyEx(bw, cv2.MORPH_CLOSE, np.ones((3, 3), np.uint8))
+    best = _largest_square(bw)
+    if best is None:
+        best = _square_of_lines(bw)
+    if best is None:
+        return None
+    pts = _nonzero_xy(bw).astype(np.float64) + 0.5  # (x, y), row by row
+    refined = _lines_of_sides(pts, best + 0.5, band=max(4.0, 0.012 * max(h, w)))
+    return refined if refined is not None else best + 0.5
+
+
+BOX_LINE_TURN = 12.0  # a side of the box runs within 12° of the rectified picture's axes
+BOX_SIDE_SUPPORT = 0.85  # … is printed along 85 % of its length at least
+BOX_SIDE_BEYOND = 0.3  # … and along less than 30 % of the way beyond its corners
+
+
+def _square_of_lines(bw: np.ndarray) -> np.ndarray | None:
+    """The largest roughly square box whose four sides are straight lines of the line map,
+    each printed along ``BOX_SIDE_SUPPORT`` of its length between the corners and not going
+    on beyond them (ruled or squared paper's lines do, and so does the sheet's edge): for a
+    box whose outline does not close (a faint print broken by the threshold, a side in a
+    shadow or half hidden). Lines from OpenCV's Hough transform on a half-size copy."""
+    import cv2
+
+    h, w = bw.shape
+    small = cv2.resize(bw, (w // 2, h // 2), interpolation=cv2.INTER_AREA)
+    small = (small >= 64).astype(np.uint8)
+    lines = cv2.HoughLines(small, 1, np.pi / 360, int(0.25 * min(h, w) / 2))
+    if lines is None:
+        return None
+    turn = np.radians(BOX_LINE_TURN)
+    across, along = [], []  # lines of (rho, theta) in full-size px, strongest first
+    for rho, theta in lines[:, 0]:
+        rho = 2.0 * float(rho)
+        if theta < turn or theta > np.pi - turn:
+            group, extent = across, w  # a vertical side (normal near the x axis)
+        elif abs(theta - np.pi / 2) < turn:
+            group, extent = along, h
+        else:
+            continue
+        if any(abs(abs(rho) - abs(r)) < 0.015 * extent and abs(np.sin(theta - t)) < 0.05
+               for r, t in group):
+            continue
+        if len(group) < 8:
+            group.append((rho, float(theta)))
+    near = cv2.dilate(bw, np.ones((5, 5), np.uint8)) > 0
+    best, best_area = None, 0.0
+    for i, a in enumerate(along):
+        for b in along[i + 1:]:
+            for j, c in enumerate(across):
+                for d in across[j + 1:]:
+                    quad = _corners([_hough_line(x) for x in (a, c, b, d)])
+                    if quad is None:
+                        continue
+                    quad = _order_quad(quad)
+                    if quad is None:
+                        continue
+                    area = float(cv2.contourArea(quad.astype(np.float32)))
+                    if area < 0.06 * h * w or area <= best_area:
+                        continue
+                    sides = [np.linalg.norm(quad[(q + 1) % 4] - quad[q]) for q in range(4)]
+                    if min(sides) / max(sides) < 0.8:
+                        continue
+                    if all(_side_support(near, quad[q], quad[(q + 1) % 4]) for q in range(4)):
+                        best, best_area = quad, area
+    return None if best is None else best - 0.5
+
+
+def _hough_line(line: tuple[float, float]) -> tuple[np.ndarray, np.ndarray]:
+    """(point, direction) of a Hough line (rho, theta)."""
+    rho, theta = line
+    c, s = np.cos(theta), np.sin(theta)
+    return np.array([rho * c, rho * s]), np.array([-s, c])
+
+
+def _order_quad(quad: np.ndarray) -> np.ndarray | None:
+    """Four corners ordered TL, TR, BR, BL by the picture's axes, or None if not distinct."""
+    s, d = quad.sum(axis=1), quad[:, 0] - quad[:, 1]
+    out = np.array([quad[np.argmin(s)], quad[np.argmax(d)], quad[np.argmax(s)], quad[np.argmin(d)]])
+    return out if len({tuple(np.round(q, 3)) for q in out}) == 4 else None
+
+
+def _side_support(near: np.ndarray, a: np.ndarray, b: np.ndarray) -> bool:
+    """Whether the line map shows a side from ``a`` to ``b`` along ``BOX_SIDE_SUPPORT`` of
+    its length, and along less than ``BOX_SIDE_BEYOND`` of a tenth of it beyond each end."""
+    h, w = near.shape
+    length = float(np.linalg.norm(b - a))
+    n = max(int(length / 2), 8)
+
+    def share(t0: float, t1: float) -> float | None:
+        t = np.linspace(t0, t1, n)
+        p = a + np.outer(t, b - a)
+        inside = (p[:, 0] >= 0) & (p[:, 0] < w) & (p[:, 1] >= 0) & (p[:, 1] < h)
+        if inside.sum() < 0.5 * n:
+            return None  # off the picture: nothing to see
+        p = p[inside].astype(int)
+        return float(near[p[:, 1], p[:, 0]].mean())
+
+    on = share(0.05, 0.95)
+    if on is None or on < BOX_SIDE_SUPPORT:
+        return False
+    return all((x is None or x < BOX_SIDE_BEYOND) for x in (share(-0.12, -0.03),
+                                                              share(1.03, 1.12)))
+
+
+def _largest_square(bw: np.ndarray) -> np.ndarray | None:
+    """The largest roughly square four-sided outline among a line map's contours (integer
+    px corners, TL, TR, BR, BL), or None."""
+    import cv2
+
+    h, w = bw.shape
     contours, _ = cv2.findContours(bw, cv2.RETR_LIST, cv2.CHAIN_APPROX_SIMPLE)
     best, best_area = None, 0.0
     for c in contours:
@@ -553,11 +667,7 @@ def find_box(darkness: np.ndarray) -> np.ndarray | None:
         if cv2.contourArea(quad.astype(np.float32)) < 0.9 * area:
             continue
         best, best_area = quad, area
-    if best is None:
-        return None
-    pts = _nonzero_xy(bw).astype(np.float64) + 0.5  # (x, y), row by row
-    refined = _lines_of_sides(pts, best + 0.5, band=max(4.0, 0.012 * max(h, w)))
-    return refined if refined is not None else best + 0.5
+    return best
 
 
 def _without_markers(bgr, grey8, box_mm, size, frame, key, detection, pyramid=None) -> Located:
