@@ -559,58 +559,68 @@ def _square_of_lines(bw: np.ndarray) -> np.ndarray | None:
     each printed along ``BOX_SIDE_SUPPORT`` of its length between the corners and not going
     on beyond them (ruled or squared paper's lines do, and so does the sheet's edge): for a
     box whose outline does not close (a faint print broken by the threshold, a side in a
-    shadow or half hidden). Lines from OpenCV's Hough transform on a half-size copy."""
+    shadow or half hidden). Lines from OpenCV's Hough transform on a half-size copy, in the
+    angles of each axis only; the candidates' corners and areas are computed at once and
+    their support checked from the largest down."""
     import cv2
 
     h, w = bw.shape
     small = cv2.resize(bw, (w // 2, h // 2), interpolation=cv2.INTER_AREA)
     small = (small >= 64).astype(np.uint8)
-    lines = cv2.HoughLines(small, 1, np.pi / 360, int(0.25 * min(h, w) / 2))
-    if lines is None:
-        return None
+    votes = int(0.25 * min(h, w) / 2)
     turn = np.radians(BOX_LINE_TURN)
-    across, along = [], []  # lines of (rho, theta) in full-size px, strongest first
-    for rho, theta in lines[:, 0]:
-        rho = 2.0 * float(rho)
-        if theta < turn or theta > np.pi - turn:
-            group, extent = across, w  # a vertical side (normal near the x axis)
-        elif abs(theta - np.pi / 2) < turn:
-            group, extent = along, h
-        else:
-            continue
-        if any(abs(abs(rho) - abs(r)) < 0.015 * extent and abs(np.sin(theta - t)) < 0.05
-               for r, t in group):
-            continue
-        if len(group) < 8:
-            group.append((rho, float(theta)))
+    step = np.pi / 360
+
+    def lines_in(*ranges: tuple[float, float]) -> list[tuple[float, float]]:
+        found = []
+        for lo, hi in ranges:
+            got = cv2.HoughLinesWithAccumulator(small, 1, step, votes, min_theta=lo,
+                                                max_theta=hi)
+            if got is not None:
+                found.extend((float(v), 2.0 * float(r), float(t)) for r, t, v in got.reshape(-1, 3))
+        found.sort(key=lambda x: -x[0])  # strongest first
+        out: list[tuple[float, float]] = []
+        for _, rho, theta in found:
+            if any(abs(abs(rho) - abs(r)) < 0.015 * max(h, w) and abs(np.sin(theta - t)) < 0.05
+                   for r, t in out):
+                continue  # a near-duplicate of a stronger line
+            out.append((rho, theta))
+            if len(out) == 8:
+                break
+        return out
+
+    along = lines_in((np.pi / 2 - turn, np.pi / 2 + turn))  # the horizontal sides
+    across = lines_in((0.0, turn), (np.pi - turn, np.pi))  # the vertical ones
+    if len(along) < 2 or len(across) < 2:
+        return None
+    # every crossing of a horizontal with a vertical line: x cos t + y sin t = rho for both
+    ra, ta = np.array(along).T
+    rc, tc = np.array(across).T
+    det = np.cos(ta)[:, None] * np.sin(tc)[None] - np.sin(ta)[:, None] * np.cos(tc)[None]
+    with np.errstate(divide="ignore", invalid="ignore"):
+        x = (ra[:, None] * np.sin(tc)[None] - rc[None] * np.sin(ta)[:, None]) / det
+        y = (rc[None] * np.cos(ta)[:, None] - ra[:, None] * np.cos(tc)[None]) / det
+    cross = np.stack([x, y], axis=-1)  # (along, across, 2)
+    ia, ib = np.triu_indices(len(along), 1)
+    jc, jd = np.triu_indices(len(across), 1)
+    a_, b_ = np.repeat(ia, len(jc)), np.repeat(ib, len(jc))
+    c_, d_ = np.tile(jc, len(ia)), np.tile(jd, len(ia))
+    quads = np.stack([cross[a_, c_], cross[a_, d_], cross[b_, d_], cross[b_, c_]], axis=1)
+    ok = np.isfinite(quads).all(axis=(1, 2))
+    sides = np.linalg.norm(np.roll(quads, -1, axis=1) - quads, axis=2)
+    area = 0.5 * np.abs(np.einsum("ni,ni->n", quads[..., 0], np.roll(quads[..., 1], -1, axis=1))
+                        - np.einsum("ni,ni->n", quads[..., 1], np.roll(quads[..., 0], -1, axis=1)))
+    with np.errstate(invalid="ignore"):
+        ok &= (area >= 0.06 * h * w) & (sides.min(axis=1) >= 0.8 * sides.max(axis=1))
+    if not ok.any():
+        return None
     near = cv2.dilate(bw, np.ones((5, 5), np.uint8)) > 0
-    best, best_area = None, 0.0
-    for i, a in enumerate(along):
-        for b in along[i + 1:]:
-            for j, c in enumerate(across):
-                for d in across[j + 1:]:
-                    quad = _corners([_hough_line(x) for x in (a, c, b, d)])
-                    if quad is None:
-                        continue
-                    quad = _order_quad(quad)
-                    if quad is None:
-                        continue
-                    area = float(cv2.contourArea(quad.astype(np.float32)))
-                    if area < 0.06 * h * w or area <= best_area:
-                        continue
-                    sides = [np.linalg.norm(quad[(q + 1) % 4] - quad[q]) for q in range(4)]
-                    if min(sides) / max(sides) < 0.8:
-                        continue
-                    if all(_side_support(near, quad[q], quad[(q + 1) % 4]) for q in range(4)):
-                        best, best_area = quad, area
-    return None if best is None else best - 0.5
-
-
-def _hough_line(line: tuple[float, float]) -> tuple[np.ndarray, np.ndarray]:
-    """(point, direction) of a Hough line (rho, theta)."""
-    rho, theta = line
-    c, s = np.cos(theta), np.sin(theta)
-    return np.array([rho * c, rho * s]), np.array([-s, c])
+    for n in np.flatnonzero(ok)[np.argsort(-area[ok], kind="stable")]:
+        quad = _order_quad(quads[n])
+        if quad is not None and all(_side_support(near, quad[q], quad[(q + 1) % 4])
+                                    for q in range(4)):
+            return quad - 0.5
+    return None
 
 
 def _order_quad(quad: np.ndarray) -> np.ndarray | None:
