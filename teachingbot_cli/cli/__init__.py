@@ -174,13 +174,6 @@ def _invoked(argv: list[str]) -> str | None:
     return None
 
 
-def __getattr__(name: str):  # noqa: ANN202 - ``app``: every command, built on first use
-    if name == "app":
-        globals()["app"] = full = make_app()
-        return full
-    raise AttributeError(name)
-
-
 def app_for(argv: list[str]) -> typer.Typer:
     """The application for the command line ``argv``: the invoked command's group only
     (importing and building all thirteen costs a tenth of a second of every call), or all of

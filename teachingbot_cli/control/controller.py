@@ -184,7 +184,7 @@ def mat_view(a, offset, rows, cols):
 
 
 @intrinsic
-def _f64_at(typingctx, address):
+def f64_at(typingctx, address):
     """The address (int) as a float64 pointer, for ``carray``."""
     def codegen(context, builder, signature, args):
         return builder.inttoptr(args[0], context.get_value_type(signature.return_type))
@@ -200,7 +200,7 @@ def _mat_view_compiled(a, offset, rows, cols):
     def impl(a, offset, rows, cols):
         if a.strides[0] != 8 or offset < 0 or offset + rows * cols > a.shape[0]:
             raise ValueError("mat_view: needs a contiguous float64 vector holding the matrix")
-        return carray(_f64_at(a.ctypes.data + 8 * offset), (rows, cols))
+        return carray(f64_at(a.ctypes.data + 8 * offset), (rows, cols))
     return impl
 
 

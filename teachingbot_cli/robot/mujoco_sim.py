@@ -38,7 +38,7 @@ from numba import carray, njit, types
 from numba.extending import intrinsic
 
 from teachingbot_cli.control.config import RobotConfig, SceneConfig
-from teachingbot_cli.control.controller import DONE, M_R, P_DT, RUNNING, mat_view, tick
+from teachingbot_cli.control.controller import DONE, M_R, P_DT, RUNNING, f64_at, mat_view, tick
 from teachingbot_cli.errors import RobotFault
 from teachingbot_cli.robot.interface import HAND_FAILED, N_JOINTS, STATE_LAYOUT, RobotState
 from teachingbot_cli.robot.model import HANDLE_SITE, JOINT_NAMES, TIP_SITE, PinocchioArm, fr3_limits
@@ -119,14 +119,6 @@ def _profiler_off(library: str) -> None:
         ctypes.c_void_p.in_dll(ctypes.CDLL(library), "mjcb_time").value = None
     except ValueError:  # a MuJoCo without the callback: nothing to turn off
         pass
-
-
-@intrinsic
-def _f64_at(typingctx, address):
-    """The address (int) as a float64 pointer, for ``carray``."""
-    def codegen(context, builder, signature, args):
-        return builder.inttoptr(args[0], context.get_value_type(signature.return_type))
-    return types.CPointer(types.float64)(types.intp), codegen
 
 
 @intrinsic
@@ -274,12 +266,12 @@ def _physics_step(tau, hand_ws, buf, truth, consts, own, addr, observe):
     n = N_JOINTS
     n_bodies = consts.shape[0] - C_MASS
     tau_passive = own[B_PASSIVE:B_PASSIVE + n]
-    tip_w = carray(_f64_at(addr[A_TIP]), 3)
-    handle_w = carray(_f64_at(addr[A_HANDLE]), 3)
-    com_w = carray(_f64_at(addr[A_COM]), 3)
-    _pre_step(tau, hand_ws, buf, tip_w, handle_w, com_w, carray(_f64_at(addr[A_GRAVCOMP]), n),
-              carray(_f64_at(addr[A_DAMPER]), n), consts, carray(_f64_at(addr[A_CTRL]), n),
-              carray(_f64_at(addr[A_XFRC]), 6), tau_passive, truth)
+    tip_w = carray(f64_at(addr[A_TIP]), 3)
+    handle_w = carray(f64_at(addr[A_HANDLE]), 3)
+    com_w = carray(f64_at(addr[A_COM]), 3)
+    _pre_step(tau, hand_ws, buf, tip_w, handle_w, com_w, carray(f64_at(addr[A_GRAVCOMP]), n),
+              carray(f64_at(addr[A_DAMPER]), n), consts, carray(f64_at(addr[A_CTRL]), n),
+              carray(f64_at(addr[A_XFRC]), 6), tau_passive, truth)
     _mj_step2(addr[A_MODEL], addr[A_DATA])
     _mj_step1(addr[A_MODEL], addr[A_DATA])
     seen = 0.0
@@ -291,12 +283,12 @@ def _physics_step(tau, hand_ws, buf, truth, consts, own, addr, observe):
     if observe:
         mass = mat_view(own, B_MASS, n, n)
         _mj_fullM(addr[A_MODEL], addr[A_DATA], mass.ctypes.data)
-        _post_step(carray(_f64_at(addr[A_QPOS]), n), carray(_f64_at(addr[A_QVEL]), n),
-                   carray(_f64_at(addr[A_ACT]), n), carray(_f64_at(addr[A_CON]), n),
-                   carray(_f64_at(addr[A_BIAS]), n), carray(_f64_at(addr[A_TOUCH]), 1)[0],
-                   tau_passive, tip_w, carray(_f64_at(addr[A_TIP_XMAT]), 9),
-                   carray(_f64_at(addr[A_ANCHOR]), (n, 3)), carray(_f64_at(addr[A_AXIS]), (n, 3)),
-                   carray(_f64_at(addr[A_BODY_COM]), (n_bodies, 3)), mass,
+        _post_step(carray(f64_at(addr[A_QPOS]), n), carray(f64_at(addr[A_QVEL]), n),
+                   carray(f64_at(addr[A_ACT]), n), carray(f64_at(addr[A_CON]), n),
+                   carray(f64_at(addr[A_BIAS]), n), carray(f64_at(addr[A_TOUCH]), 1)[0],
+                   tau_passive, tip_w, carray(f64_at(addr[A_TIP_XMAT]), 9),
+                   carray(f64_at(addr[A_ANCHOR]), (n, 3)), carray(f64_at(addr[A_AXIS]), (n, 3)),
+                   carray(f64_at(addr[A_BODY_COM]), (n_bodies, 3)), mass,
                    consts[C_DRAG] > 0.0, consts, buf, truth)
     return OK
 
@@ -319,12 +311,12 @@ def _view_table(arrays: list[np.ndarray]) -> np.ndarray:
 
 @njit(cache=True, inline="always")
 def _vec(views, i):
-    return carray(_f64_at(views[i, 0]), views[i, 1])
+    return carray(f64_at(views[i, 0]), views[i, 1])
 
 
 @njit(cache=True, inline="always")
 def _mat(views, i):
-    return carray(_f64_at(views[i, 0]), (views[i, 1], views[i, 2]))
+    return carray(f64_at(views[i, 0]), (views[i, 1], views[i, 2]))
 
 
 @njit(cache=True)
