@@ -9,15 +9,15 @@ see the traceback of an unexpected failure.
 from __future__ import annotations
 
 import errno
+import gc
 import importlib
 import os
 import sys
 
 import typer
-from rich.markup import escape
 from typer.core import TyperGroup
 
-from teachingbot_cli.cli.console import err_console
+from teachingbot_cli.cli.console import err_console, escape
 from teachingbot_cli.errors import StorageError, TBError, describe_os_error
 
 # The top-level commands and the module that registers each (one module per command group;
@@ -184,4 +184,11 @@ def app_for(argv: list[str]) -> typer.Typer:
 
 def main() -> None:
     """Console-script entry point."""
-    sys.exit(app_for(sys.argv[1:])())
+    try:
+        sys.exit(app_for(sys.argv[1:])())
+    finally:
+        # Everything is written and closed by now. The interpreter's last garbage collection
+        # would walk every object the imports made (numpy, OpenCV, pydantic's schemas) to find
+        # cycles that no longer matter: a fifth of a short call's time. Frozen objects are
+        # skipped; exit handlers and module teardown still run.
+        gc.freeze()

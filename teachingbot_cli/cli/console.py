@@ -4,12 +4,42 @@ from __future__ import annotations
 
 import json
 import sys
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
-from rich.console import Console
+if TYPE_CHECKING:
+    from rich.console import Console
 
-console = Console()
-err_console = Console(stderr=True)
+
+class LazyConsole:
+    """A rich ``Console`` made on first use. A command whose output is JSON (``--json``, the
+    machine-readable calls a script makes per photo) never imports rich, a fifth of its
+    start-up beyond the interpreter's."""
+
+    def __init__(self, **options: Any) -> None:
+        self._options = options
+        self._console: Console | None = None
+
+    @property
+    def real(self) -> Console:
+        if self._console is None:
+            from rich.console import Console
+
+            self._console = Console(**self._options)
+        return self._console
+
+    def __getattr__(self, name: str) -> Any:
+        return getattr(self.real, name)
+
+
+console = LazyConsole()
+err_console = LazyConsole(stderr=True)
+
+
+def escape(text: str) -> str:
+    """``rich.markup.escape``: ``text`` printed as it is, never read as markup."""
+    from rich.markup import escape as rich_escape
+
+    return rich_escape(text)
 
 
 def print_json(doc: Any) -> None:
@@ -28,7 +58,7 @@ def progress_bars(label_width: int):
     from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
 
     return Progress(TextColumn(f"{{task.description:<{label_width}}}"), BarColumn(),
-                    MofNCompleteColumn(), TimeElapsedColumn(), console=err_console,
+                    MofNCompleteColumn(), TimeElapsedColumn(), console=err_console.real,
                     transient=True)
 
 

@@ -88,3 +88,32 @@ def test_the_root_help_lists_every_command(tb):
     assert res.exit_code == 0
     for name in ("characters", "session", "analyze", "export", "sweep", "bench"):
         assert name in res.stdout
+
+
+@pytest.mark.parametrize("args, code, stream, needle", [
+    (["--version"], 0, "stdout", "tb (teachingbot)"),
+    (["sesion"], 2, "stderr", "sesion"),
+    (["characters", "extract", "no-such-photo.jpg", "--char", "木"], 2, "stderr",
+     "no-such-photo.jpg"),
+])
+def test_the_entry_point_exits_with_the_commands_code_and_its_output_whole(
+        tmp_path, args, code, stream, needle):
+    """The console script (which skips the interpreter's last collection) still exits with
+    the command's code and leaves its output and messages complete."""
+    import subprocess
+    import sys
+
+    res = subprocess.run([sys.executable, "-m", "teachingbot_cli", *args], cwd=tmp_path,
+                         capture_output=True, text=True, timeout=120)
+    assert res.returncode == code, (res.stdout, res.stderr)
+    assert needle in getattr(res, stream)
+    assert "Traceback" not in res.stderr
+
+
+def test_consoles_are_made_on_first_use():
+    from teachingbot_cli.cli.console import LazyConsole
+
+    lazy = LazyConsole(stderr=True, width=77)
+    assert lazy._console is None
+    assert lazy.width == 77 and lazy.real.stderr
+    assert lazy.real is lazy.real
