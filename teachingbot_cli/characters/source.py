@@ -91,7 +91,7 @@ class TarballSource:
     A gzip stream cannot be seeked, so finding one member means decompressing the archive up to
     it (~2 s for the 9,574 characters). The members are therefore indexed once into an
     *index pack* in the cache (:func:`index_paths`): each member compressed on its own and
-    concatenated, plus a JSON table of (offset, length) per character. Both files are named by
+    concatenated, plus a table of (offset, length) per character. Both files are named by
     the archive's SHA-1, so a different archive never reads another's index, and written
     atomically, so concurrent sessions may build it at the same time. An unwritable cache only
     costs the speed-up.
@@ -165,56 +165,64 @@ class TarballSource:
 
     def characters(self) -> list[str]:
         index = self._index
-        return sorted(index if isinstance(index, dict) else index.table)
+        return sorted(index) if isinstance(index, dict) else index.table
 
 
-INDEX_FORMAT = 1
+INDEX_FORMAT = 2
 
 
 def index_paths(digest: str, folder: Path | None = None) -> tuple[Path, Path]:
     """The index pack of the archive with SHA-1 ``digest``: (pack, table) in the cache."""
     folder = folder if folder is not None else cache_dir() / "index"
     stem = f"{PACKAGE}-{VERSION}-{digest}.v{INDEX_FORMAT}"
-    return folder / f"{stem}.pack", folder / f"{stem}.json"
+    return folder / f"{stem}.pack", folder / f"{stem}.npy"
 
 
 @dataclass(frozen=True)
 class _IndexPack:
-    """Members compressed one by one (zlib) into a pack; ``table[char] = (offset, length)``."""
+    """Members compressed one by one (zlib) into a pack, and a table of them: an int64 array
+    whose first row is (format, the pack's size, members) and each further row a member's
+    (code point, offset, length), sorted by code point — read in a fraction of a millisecond,
+    where parsing a table of the 9,574 members as JSON took ten."""
 
     pack: Path
     table_path: Path
-    table: dict[str, tuple[int, int]]
+    codes: np.ndarray
+    spans: np.ndarray
 
     @classmethod
     def open(cls, pack: Path, table_path: Path) -> _IndexPack | None:
         try:
-            doc = json.loads(table_path.read_text(encoding="utf-8"))
+            rows = np.load(table_path, allow_pickle=False)
             size = pack.stat().st_size
-        except (OSError, ValueError):
+        except (OSError, ValueError, EOFError):
             return None
-        if not isinstance(doc, dict) or doc.get("pack_bytes") != size:
+        if (rows.dtype != np.int64 or rows.ndim != 2 or rows.shape[1] != 3 or len(rows) < 1
+                or tuple(rows[0]) != (INDEX_FORMAT, size, len(rows) - 1)):
             return None  # stale or half-written: rebuilt
-        table = {c: (int(o), int(n)) for c, (o, n) in doc.get("members", {}).items()}
-        return cls(pack, table_path, table)
+        return cls(pack, table_path, rows[1:, 0], rows[1:, 1:])
 
     @classmethod
     def write(cls, members: dict[str, bytes], pack: Path, table_path: Path) -> _IndexPack | None:
+        import io
         import zlib
 
-        table: dict[str, tuple[int, int]] = {}
+        chars = sorted(members, key=ord)
+        rows = np.zeros((len(chars) + 1, 3), dtype=np.int64)
         chunks = []
         offset = 0
-        for char in sorted(members):
+        for k, char in enumerate(chars, start=1):
             blob = zlib.compress(members[char], 6)
-            table[char] = (offset, len(blob))
+            rows[k] = (ord(char), offset, len(blob))
             chunks.append(blob)
             offset += len(blob)
+        rows[0] = (INDEX_FORMAT, offset, len(chars))
+        table = io.BytesIO()
+        np.save(table, rows, allow_pickle=False)
         tmp = None
         try:
             pack.parent.mkdir(parents=True, exist_ok=True)
-            for target, payload in ((pack, b"".join(chunks)), (table_path, json.dumps(
-                    {"pack_bytes": offset, "members": table}, ensure_ascii=False).encode())):
+            for target, payload in ((pack, b"".join(chunks)), (table_path, table.getvalue())):
                 fd, tmp = tempfile.mkstemp(dir=pack.parent, prefix=target.name, suffix=".tmp")
                 with os.fdopen(fd, "wb") as f:
                     f.write(payload)
@@ -225,15 +233,23 @@ class _IndexPack:
             if tmp is not None:
                 Path(tmp).unlink(missing_ok=True)
             return None
-        return cls(pack, table_path, table)
+        return cls(pack, table_path, rows[1:, 0], rows[1:, 1:])
+
+    @property
+    def table(self) -> list[str]:
+        """The members' characters, in code point order."""
+        return [chr(c) for c in self.codes.tolist()]
 
     def read(self, char: str) -> bytes | None:
         import zlib
 
-        where = self.table.get(char)
-        if where is None:
+        if len(char) != 1:
             return None
-        offset, length = where
+        code = ord(char)
+        k = int(np.searchsorted(self.codes, code))
+        if k == len(self.codes) or int(self.codes[k]) != code:
+            return None
+        offset, length = (int(x) for x in self.spans[k])
         try:
             with self.pack.open("rb") as f:
                 f.seek(offset)
