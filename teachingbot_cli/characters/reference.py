@@ -17,12 +17,21 @@ the data, :mod:`~teachingbot_cli.characters.render`) is
 
 The data's medians, mapped to pixels and resampled to the same counts, ride along as
 ``medians_px`` so that anyone can compare against the independent truth.
+
+What :func:`load_reference` builds is also stored in the cache (:func:`stored_path`), named by
+everything it is made from — the character's outlines and medians, N, S, the extraction
+settings and the source of the code that builds it — so a later process reads it back
+(bit-identical) instead of rendering and thinning again, and any change to one of those
+builds afresh.
 """
 
 from __future__ import annotations
 
+import hashlib
 import os
+import tempfile
 import threading
+import zipfile
 from collections.abc import Sequence
 from dataclasses import dataclass, field
 from functools import lru_cache
@@ -35,6 +44,7 @@ from teachingbot_cli.characters.page import Page
 from teachingbot_cli.characters.source import CharacterData, CharacterSource, open_source
 from teachingbot_cli.characters.types import Waypoints
 from teachingbot_cli.errors import ConfigError, DataError
+from teachingbot_cli.paths import cache_dir
 
 DEFAULT_N_WAYPOINTS = 200  # the paper's N
 DEFAULT_IMAGE_SIZE = 128  # the paper's 128 × 128 images
@@ -210,10 +220,94 @@ def load_reference(char: str, source: CharacterSource | None = None,
         hit = _cache.get(key)
     if hit is not None:
         return hit
-    ref = build_reference(src.get(char), n_waypoints, image_size, cfg)
+    data = src.get(char)
+    path = stored_path(data, n_waypoints, image_size, cfg)
+    ref = _read_stored(path, data, n_waypoints, image_size, cfg)
+    if ref is None:
+        ref = build_reference(data, n_waypoints, image_size, cfg)
+        _store(ref, path)
     with _lock:
         _cache[key] = ref
     return ref
+
+
+STORE_FORMAT = 1
+BUILD_SOURCES = ("reference.py", "render.py", "skeleton.py", "graph.py", "graph_kernel.py",
+                 "direction.py", "types.py", "config.py")
+"""The files of :mod:`teachingbot_cli.characters` whose code decides what a reference is."""
+
+
+@lru_cache(maxsize=1)
+def _code_digest() -> str:
+    h = hashlib.sha256()
+    here = os.path.dirname(os.path.abspath(__file__))
+    for name in BUILD_SOURCES:
+        h.update(name.encode())
+        with open(os.path.join(here, name), "rb") as f:
+            h.update(f.read())
+    return h.hexdigest()
+
+
+def stored_path(data: CharacterData, n_waypoints: int, image_size: int,
+                config: ExtractionConfig) -> os.PathLike[str]:
+    """Where the reference of ``data`` with these settings is stored in the cache: a file
+    named by a digest of the data's outlines and medians, N, S, the settings and the code."""
+    h = hashlib.sha256()
+    h.update(f"v{STORE_FORMAT} {_code_digest()} {data.char} {int(n_waypoints)} "
+             f"{int(image_size)} {config.model_dump_json()}".encode())
+    for outline in data.strokes:
+        h.update(outline.encode() + b"\0")
+    for median in data.medians:
+        m = np.ascontiguousarray(median, dtype=float)
+        h.update(str(m.shape).encode() + m.tobytes())
+    return cache_dir() / "references" / f"{h.hexdigest()[:40]}.npz"
+
+
+def _read_stored(path, data: CharacterData, n_waypoints: int, image_size: int,
+                 config: ExtractionConfig) -> ReferenceCharacter | None:
+    """The stored reference, or None when there is none or it does not read back whole."""
+    try:
+        with np.load(path, allow_pickle=False) as z:
+            image, strokes = z["image"], z["stroke_images"]
+            points, medians, counts = z["waypoints"], z["medians_px"], z["counts"]
+    except (OSError, ValueError, KeyError, EOFError, zipfile.BadZipFile):
+        return None
+    k, s = data.n_strokes, int(image_size)
+    if (image.shape != (s, s) or strokes.shape != (k, s, s) or counts.shape != (k,)
+            or image.dtype != np.uint8 or strokes.dtype != np.uint8
+            or int(counts.sum()) != n_waypoints or points.shape != (n_waypoints, 2)
+            or medians.shape != (n_waypoints, 2)):
+        return None
+    cuts = np.cumsum(counts)[:-1]
+    stroke_images = tuple(strokes[i] for i in range(k))
+    for img in (image, *stroke_images):
+        img.setflags(write=False)
+    return ReferenceCharacter(data.char, data, image, stroke_images,
+                              Waypoints(tuple(np.split(points, cuts)), "px"),
+                              Waypoints(tuple(np.split(medians, cuts)), "px"), config)
+
+
+def _store(ref: ReferenceCharacter, path) -> None:
+    """Write ``ref`` to ``path`` atomically (concurrent processes may store the same one); an
+    unwritable cache only costs the speed-up."""
+    tmp = None
+    try:
+        os.makedirs(os.path.dirname(path), exist_ok=True)
+        fd, tmp = tempfile.mkstemp(dir=os.path.dirname(path), prefix=".ref-", suffix=".npz")
+        with os.fdopen(fd, "wb") as f:
+            np.savez_compressed(f, image=ref.image,
+                                stroke_images=np.stack(ref.stroke_images),
+                                waypoints=np.concatenate(ref.waypoints.strokes),
+                                medians_px=np.concatenate(ref.medians_px.strokes),
+                                counts=np.asarray(ref.counts, dtype=np.int64))
+        os.chmod(tmp, 0o644)
+        os.replace(tmp, path)
+    except OSError:
+        if tmp is not None:
+            try:
+                os.unlink(tmp)
+            except OSError:
+                pass
 
 
 def reference_for(protocol, char: str, source: CharacterSource | None = None

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import os
+
 import numpy as np
 import pytest
 
@@ -77,6 +79,103 @@ def test_reference_is_cached_and_read_only(char_source):
     assert load_reference("木", char_source) is a
     assert not a.image.flags.writeable
     assert load_reference("木", char_source, n_waypoints=120).waypoints.n_points == 120
+
+
+def _same(a, b) -> None:
+    assert a.char == b.char and a.extraction == b.extraction
+    assert a.data.strokes == b.data.strokes
+    assert all(x.tobytes() == y.tobytes() for x, y in zip(a.data.medians, b.data.medians,
+                                                          strict=True))
+    assert a.image.tobytes() == b.image.tobytes() and a.image.dtype == b.image.dtype
+    assert len(a.stroke_images) == len(b.stroke_images)
+    for x, y in zip(a.stroke_images, b.stroke_images, strict=True):
+        assert x.shape == y.shape and x.tobytes() == y.tobytes()
+    for wa, wb in ((a.waypoints, b.waypoints), (a.medians_px, b.medians_px)):
+        assert wa.unit == wb.unit and wa.counts == wb.counts
+        for x, y in zip(wa, wb, strict=True):
+            assert x.dtype == y.dtype and x.tobytes() == y.tobytes()
+
+
+@pytest.mark.parametrize("char", ["乙", "木", "田", "目"])
+def test_a_stored_reference_reads_back_bit_identical(char, char_source, tmp_path,
+                                                     monkeypatch):
+    from teachingbot_cli.characters import reference
+
+    monkeypatch.setenv("TB_CACHE_DIR", str(tmp_path))
+    monkeypatch.setattr(reference, "_cache", {})
+    built = reference.build_reference(char_source.get(char), 160, 96)
+    first = load_reference(char, char_source, 160, 96)
+    _same(first, built)
+    stored = reference.stored_path(char_source.get(char), 160, 96, first.extraction)
+    assert os.path.isfile(stored)
+    monkeypatch.setattr(reference, "_cache", {})
+    monkeypatch.setattr(reference, "build_reference", None)  # must not be needed
+    again = load_reference(char, char_source, 160, 96)
+    _same(again, built)
+    assert not again.image.flags.writeable
+    assert not any(img.flags.writeable for img in again.stroke_images)
+
+
+def test_the_stored_reference_is_named_by_everything_it_is_made_from(char_source,
+                                                                     monkeypatch):
+    from teachingbot_cli.characters import reference
+    from teachingbot_cli.characters.config import ExtractionConfig
+    from teachingbot_cli.characters.source import CharacterData
+
+    data, cfg = char_source.get("木"), ExtractionConfig()
+    base = reference.stored_path(data, 200, 128, cfg)
+    assert reference.stored_path(data, 200, 128, ExtractionConfig()) == base
+    others = {
+        reference.stored_path(data, 199, 128, cfg),
+        reference.stored_path(data, 200, 127, cfg),
+        reference.stored_path(data, 200, 128, cfg.model_copy(
+            update={"smoothing_px": cfg.smoothing_px + 0.25})),
+        reference.stored_path(CharacterData("木", data.strokes[:-1] + ("M 1 2 Z",),
+                                            data.medians), 200, 128, cfg),
+        reference.stored_path(CharacterData("木", data.strokes, data.medians[:-1]
+                                            + (data.medians[-1] + 1.0,)), 200, 128, cfg),
+    }
+    monkeypatch.setattr(reference, "_code_digest", lambda: "edited")
+    others.add(reference.stored_path(data, 200, 128, cfg))
+    assert base not in others and len(others) == 6
+
+
+@pytest.mark.parametrize("damage", ["truncated", "garbage", "wrong shape"])
+def test_a_damaged_stored_reference_is_built_again(damage, char_source, tmp_path,
+                                                   monkeypatch):
+    from teachingbot_cli.characters import reference
+
+    monkeypatch.setenv("TB_CACHE_DIR", str(tmp_path))
+    monkeypatch.setattr(reference, "_cache", {})
+    good = load_reference("口", char_source)
+    path = reference.stored_path(char_source.get("口"), 200, 128, good.extraction)
+    blob = open(path, "rb").read()
+    if damage == "truncated":
+        open(path, "wb").write(blob[: len(blob) // 2])
+    elif damage == "garbage":
+        open(path, "wb").write(b"not a reference" * 10)
+    else:
+        np.savez(path, image=np.zeros((5, 5), np.uint8), stroke_images=np.zeros((3, 5, 5),
+                 np.uint8), waypoints=np.zeros((200, 2)), medians_px=np.zeros((200, 2)),
+                 counts=np.array([100, 50, 50]))
+    monkeypatch.setattr(reference, "_cache", {})
+    again = load_reference("口", char_source)
+    _same(again, good)
+    monkeypatch.setattr(reference, "_cache", {})
+    monkeypatch.setattr(reference, "build_reference", None)  # rewritten whole
+    _same(load_reference("口", char_source), good)
+
+
+def test_an_unwritable_cache_only_costs_the_speed_up(char_source, tmp_path, monkeypatch):
+    from teachingbot_cli.characters import reference
+
+    blocked = tmp_path / "file"
+    blocked.write_text("a file where the cache folder would be")
+    monkeypatch.setenv("TB_CACHE_DIR", str(blocked))
+    monkeypatch.setattr(reference, "_cache", {})
+    ref = load_reference("十", char_source)
+    _same(ref, reference.build_reference(char_source.get("十")))
+    assert list(tmp_path.iterdir()) == [blocked]
 
 
 def test_waypoints_in_metres_fit_the_character_box(refs, paper_protocol):
