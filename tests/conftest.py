@@ -61,11 +61,14 @@ def tb(monkeypatch):
     from typer.testing import CliRunner
 
     from teachingbot_cli.cli import app_for
+    from teachingbot_cli.cli import console as consoles
 
     monkeypatch.setenv("TB_CHARACTER_DATA", str(FIXTURE_DATA))
     monkeypatch.setenv("COLUMNS", "200")
 
     def run(*args: str, input: str | None = None) -> CliResult:
+        for lazy in (consoles.console, consoles.err_console):  # made in the call, as in a process
+            monkeypatch.setattr(lazy, "_console", None)
         result = CliRunner().invoke(app_for(list(args)), list(args), input=input,
                                     catch_exceptions=False)
         return CliResult(result.exit_code, result.stdout, result.stderr)
