@@ -15,7 +15,6 @@ from __future__ import annotations
 
 import hashlib
 import json
-import re
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -23,6 +22,7 @@ from typing import Any
 
 import numpy as np
 
+from teachingbot_cli.characters.sheet import parse_key
 from teachingbot_cli.errors import DataError
 from teachingbot_cli.record import topics
 
@@ -35,8 +35,6 @@ WAYPOINT_KINDS = {
     topics.STYLE_MEAN: "style",
     topics.POSTERIOR: "posterior",
 }
-
-_KEY = re.compile(r"^(?P<char>[^/]+)/(?P<phase>[a-z_]+)/(?P<trial>\d+)(?:/retry(?P<attempt>\d+))?$")
 
 
 @dataclass(frozen=True)
@@ -217,10 +215,8 @@ def unlisted_folders(paths: list[str | Path]) -> list[Flag]:
 
 
 def _parse_key(key: str) -> tuple[str, str, int | None, int]:
-    m = _KEY.match(key)
-    if not m:
-        return "", "", None, 0
-    return m["char"], m["phase"], int(m["trial"]), int(m["attempt"] or 0)
+    parts = parse_key(key)
+    return ("", "", None, 0) if parts is None else tuple(parts)
 
 
 def _meta_value(meta: dict[str, str], name: str) -> str:

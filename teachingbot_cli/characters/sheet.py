@@ -24,9 +24,11 @@ evaluation writings are done without the reference.
 from __future__ import annotations
 
 import os
+import re
 from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
+from typing import NamedTuple
 
 import numpy as np
 
@@ -128,11 +130,37 @@ def printable(text: str) -> str:
     return "".join(c if ord(c) < 128 else f"U+{ord(c):04X}" for c in text)
 
 
+class WritingKey(NamedTuple):
+    """A writing's key in its session, ``<char>/<phase>/<trial>`` and, for the k-th time the
+    same writing is asked for again, ``/retry<k>`` (``木/pretest/1/retry1``): the name of its
+    recording, its manifest entry and its sheet's label."""
+
+    char: str
+    phase: str
+    trial: int
+    attempt: int = 0
+
+    def __str__(self) -> str:
+        key = f"{self.char}/{self.phase}/{self.trial}"
+        return key if self.attempt == 0 else f"{key}/retry{self.attempt}"
+
+
+_KEY = re.compile(r"(?P<char>[^/]+)/(?P<phase>[a-z_]+)/(?P<trial>\d+)(?:/retry(?P<attempt>\d+))?")
+
+
+def parse_key(key: str) -> WritingKey | None:
+    """The parts of a writing key, or None when ``key`` is not one."""
+    m = _KEY.fullmatch(key)
+    if m is None:
+        return None
+    return WritingKey(m["char"], m["phase"], int(m["trial"]), int(m["attempt"] or 0))
+
+
 def base_key(key: str) -> str:
     """A writing key without its retry suffix (``木/pretest/1/retry1`` → ``木/pretest/1``): a
     retry is written on a fresh copy of the same sheet."""
-    parts = key.split("/")
-    return "/".join(parts[:3]) if len(parts) > 3 and parts[3].startswith("retry") else key
+    parts = parse_key(key)
+    return key if parts is None else str(parts._replace(attempt=0))
 
 
 @dataclass(frozen=True)

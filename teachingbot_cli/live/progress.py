@@ -13,6 +13,7 @@ import json
 from collections.abc import Mapping, Sequence
 from typing import Any
 
+from teachingbot_cli.characters.sheet import parse_key
 from teachingbot_cli.record.schemas import JSON_SCHEMA_DIALECT
 
 PROGRESS = "/session/progress"
@@ -67,12 +68,10 @@ def schema_bytes() -> bytes:
 
 
 def split_key(key: str) -> tuple[str, str, int]:
-    """``木/teaching/2`` (or ``木/pretest/1/retry1``) → ``("木", "teaching", 2)``."""
-    parts = key.split("/")
-    try:
-        return parts[0], parts[1], int(parts[2])
-    except (IndexError, ValueError):
-        return key, "", 0
+    """``木/teaching/2`` (or ``木/pretest/1/retry1``) → ``("木", "teaching", 2)``; a key of
+    another form is shown whole, as the character."""
+    parts = parse_key(key)
+    return (key, "", 0) if parts is None else (parts.char, parts.phase, parts.trial)
 
 
 class ProgressTracker:

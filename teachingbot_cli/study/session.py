@@ -32,6 +32,7 @@ from typing import Any
 
 import numpy as np
 
+from teachingbot_cli.characters.sheet import WritingKey
 from teachingbot_cli.characters.types import Waypoints
 from teachingbot_cli.config import atomic_write_text
 from teachingbot_cli.errors import DataError, StorageError, TBError, describe_os_error
@@ -329,8 +330,7 @@ class Session:
 
     # ------------------------------------------------------------------------------ writings
     def _key(self, char: str, phase: str, trial: int, attempt: int = 0) -> str:
-        key = f"{char}/{phase}/{trial}"
-        return key if attempt == 0 else f"{key}/retry{attempt}"
+        return str(WritingKey(char, phase, trial, attempt))
 
     def _unguided(self, ctx: _CharacterContext, phase: str, trial: int, sees_reference: bool,
                   iteration: int | None = None) -> WritingOutcome:

@@ -48,6 +48,28 @@ def test_labels_round_trip_and_foreign_codes_are_not_labels():
         sheet.SheetLabel("P|1", "木/pretest/1", 200.0, 0).encode()
 
 
+@pytest.mark.parametrize("key, parts", [
+    ("木/pretest/1", ("木", "pretest", 1, 0)),
+    ("木/pretest/1/retry2", ("木", "pretest", 1, 2)),
+    ("口/teaching/9", ("口", "teaching", 9, 0)),
+    ("乙/evaluation/12/retry10", ("乙", "evaluation", 12, 10)),
+])
+def test_a_writing_key_parses_into_its_parts_and_back(key, parts):
+    parsed = sheet.parse_key(key)
+    assert parsed == parts and str(parsed) == key
+    assert str(sheet.WritingKey(*parts)) == key
+    assert sheet.base_key(key) == str(parsed._replace(attempt=0))
+
+
+@pytest.mark.parametrize("key", ["木", "木/pretest", "木/pretest/x", "木/Pretest/1",
+                                 "木/pretest/1/retry", "木/pretest/1/again1",
+                                 "木/pretest/1/retry1/2", "/pretest/1", "木/pretest/1\n",
+                                 "木/pretest/-1"])
+def test_what_is_not_a_writing_key_is_said_so(key):
+    assert sheet.parse_key(key) is None
+    assert sheet.base_key(key) == key
+
+
 def test_the_printed_png_gives_the_box_within_a_fifth_of_a_millimetre(tmp_path):
     """Matplotlib prints the sheet; OpenCV reads it back: the box corners the markers give
     agree with the layout (an independent renderer and reader)."""
