@@ -78,3 +78,6 @@ def register(root: typer.Typer) -> None:
             return
         console.print(f"{pid}: {len(todo)} writings on {len(pages)} {paper} page(s), "
                       f"{doc['box_mm']:g} mm boxes → {', '.join(doc['files'])}")
+        console.print(f"print at actual size (100 %, not 'fit to page'): each box's border "
+                      f"must measure {doc['box_mm']:g} mm, or the participant writes at "
+                      "another size than the robot teaches", highlight=False)

@@ -134,6 +134,7 @@ def test_sheet_make_writes_the_chosen_sheets(tb, tmp_path):
     png = tb("sheet", "make", "--protocol", "quick", "--participant", "P0-1", "--out",
              str(tmp_path / "r.png"), "--writing", "口/pretest/2", "--dpi", "80")
     assert png.exit_code == 0, png.stderr
+    assert "actual size" in png.stdout and "200 mm" in png.stdout  # the printer must not scale
     assert cv2.imread(str(tmp_path / "r.png")).shape[:2] == (round(297 / 25.4 * 80),
                                                               round(210 / 25.4 * 80))
 
