@@ -91,6 +91,7 @@ class Synthetic:
     extra_box: np.ndarray | None  # the extra stroke's centre line (box px), if any
     params: dict = field(default_factory=dict)
     box_corners_image: np.ndarray | None = None  # the box's corners in the image (truth)
+    page_corners_image: np.ndarray | None = None  # the page's corners in the image (truth)
 
 
 # --------------------------------------------------------------------------- choices
@@ -564,8 +565,10 @@ def make_case(spec: CaseSpec, data: CharacterData, box_mm: float = 200.0, size: 
         truth_box[i] = strokes_box[i]
         truth_image[i] = forward(strokes_box[i])
     corners = forward(np.array([[0, 0], [size, 0], [size, size], [0, size]], float))
+    ph, pw = page.shape[:2]  # the page's corners, in the box frame the forward map takes
+    page_box = (np.array([[0, 0], [pw, 0], [pw, ph], [0, ph]], float) - off) / to_page
     return Synthetic(spec, decoded, buf.tobytes(), suffix, truth_box, truth_image, extra, params,
-                     corners)
+                     corners, forward(page_box))
 
 
 def _scan(page: np.ndarray, px_mm: float, rng: np.random.Generator):
