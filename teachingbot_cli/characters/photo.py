@@ -423,10 +423,32 @@ def _turn_of(image_to_box: np.ndarray) -> int:
 
 # ---------------------------------------------------------------------- no markers
 
+SHEET_CONTRAST = 35  # Otsu's two classes (paper, desk) differ by this many grey levels
+SHEET_EDGE_SEEN = 0.8  # the outline's sides are edges of the sheet along 80 % of each …
+SHEET_LINE_SEEN = 0.6  # … else four straight edges seen along 60 % of each side make it
+SHEET_EDGE_STEP = 0.1  # across a side, log brightness steps up by this inwards (paper > desk)
+SHEET_LIT_SHARE = 0.2  # the lit part of the paper (Otsu's blob) covers this much of it
+SHEET_SPLITS = 1  # no sheet seen: the brighter class is split again (Otsu's) this often
+SHEET_ACROSS_PX = 5.0  # the brightness step across a side is taken this far either side
+SHEET_BLOB_REACH = 4  # Otsu's outline lies within this many px more of the sheet's edge
+SHEET_LINES = 12  # the strongest straight edges of each of the sheet's two directions …
+SHEET_LINE_TURN = 30.0  # … within 30° of the blob's axes
+SHEET_HULL_SLACK = 0.015  # Otsu's blob lies inside the sheet, to within 1.5 % of the picture
+SHEET_INSET_PX = 3.0  # the sheet is taken this far inside its edges, as Otsu's outline lies
+# (so that the rectified sheet shows no strip of desk, whose edge would outline a box)
+
+
 def find_sheet(grey8: np.ndarray, pyramid: sheet.Pyramid | None = None) -> np.ndarray | None:
     """The paper's four corners (image px, continuous; TL, TR, BR, BL of the picture's view),
     or None when no sheet stands out from a darker background (a scan, a close-up).
-    ``pyramid``: ``grey8``'s, if the marker search has shrunk it already."""
+    ``pyramid``: ``grey8``'s, if the marker search has shrunk it already.
+
+    Otsu's threshold separates the lit paper from the desk. A shadow across the sheet puts
+    its shadowed part with the desk, so the blob's outline is taken only when each of its
+    sides is an edge of the sheet (:func:`_sheet_edges`: brighter inside than outside, in
+    log brightness, which a shadow does not change, along ``SHEET_EDGE_SEEN`` of it); if not,
+    the sheet is the quadrilateral of straight edges (:func:`_sheet_of_lines`) around the
+    blob."""
     import cv2
 
     h, w = grey8.shape
@@ -437,29 +459,268 @@ def find_sheet(grey8: np.ndarray, pyramid: sheet.Pyramid | None = None) -> np.nd
     t, mask = cv2.threshold(blur, 0, 255, cv2.THRESH_BINARY + cv2.THRESH_OTSU)
     # the two classes must differ clearly: paper vs desk
     lo, hi = blur[mask == 0], blur[mask > 0]
-    if lo.size == 0 or hi.size == 0 or float(hi.mean()) - float(lo.mean()) < 35:
+    if lo.size == 0 or hi.size == 0 or float(hi.mean()) - float(lo.mean()) < SHEET_CONTRAST:
         return None
+    edges = None
+    first = None
+    for level in range(1 + SHEET_SPLITS):
+        if level:  # the lit paper alone: Otsu's threshold within the brighter class
+            if hi.size < 2:
+                break
+            t, _ = cv2.threshold(hi.reshape(1, -1), 0, 255, cv2.THRESH_BINARY + cv2.THRESH_OTSU)
+            hi = hi[hi > t]
+            _, mask = cv2.threshold(blur, t, 255, cv2.THRESH_BINARY)
+        found = _blob(mask)
+        if found is None:
+            if level == 0:
+                return None
+            continue
+        comp, hull, area = found
+        quad = _blob_quad(comp, hull, area)
+        if edges is None:
+            edges = _sheet_edges(blur)
+        if quad is not None and _sides_seen(edges, quad).min() >= SHEET_EDGE_SEEN:
+            return (quad + 0.5) / f
+        lines = _sheet_of_lines(edges, hull, area)
+        if lines is not None:
+            return (lines + 0.5) / f
+        if level == 0:
+            first = quad
+    return None if first is None else (first + 0.5) / f
+
+
+def _blob(mask: np.ndarray) -> tuple[np.ndarray, np.ndarray, float] | None:
+    """The largest bright blob of a threshold's ``mask`` (cleaned by a closing and an
+    opening): its mask, convex outline (px indices) and area; None below 2 % of the
+    picture."""
+    import cv2
+
+    sh, sw = mask.shape
     mask = cv2.morphologyEx(mask, cv2.MORPH_CLOSE, np.ones((9, 9), np.uint8))
     mask = cv2.morphologyEx(mask, cv2.MORPH_OPEN, np.ones((5, 5), np.uint8))
     n, labels, stats, _ = cv2.connectedComponentsWithStats(mask, connectivity=4)
     if n <= 1:
         return None
     k = 1 + int(np.argmax(stats[1:, cv2.CC_STAT_AREA]))
-    area = stats[k, cv2.CC_STAT_AREA]
-    if area < 0.02 * sh * sw or area > 0.97 * sh * sw:
+    area = float(stats[k, cv2.CC_STAT_AREA])
+    if area < 0.02 * sh * sw:
         return None
     comp = (labels == k).astype(np.uint8)
+    contours, _ = cv2.findContours(comp, cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_NONE)
+    hull = cv2.convexHull(max(contours, key=cv2.contourArea)).reshape(-1, 2).astype(np.float64)
+    return comp, hull, area
+
+
+def _blob_quad(comp: np.ndarray, hull: np.ndarray, area: float) -> np.ndarray | None:
+    """The four corners of Otsu's paper blob (integer px), or None when it is not a sheet: it
+    fills the picture (97 % of it, or touches three of its sides), or its convex outline has
+    not four sides covering 85 % of it (a partly hidden or folded sheet)."""
+    import cv2
+
+    sh, sw = comp.shape
+    if area > 0.97 * sh * sw:
+        return None
     touches = int(comp[0].any()) + int(comp[-1].any()) + int(comp[:, 0].any()) + int(comp[:, -1].any())
     if touches >= 3:
         return None  # the paper fills the picture
-    contours, _ = cv2.findContours(comp, cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_NONE)
-    hull = cv2.convexHull(max(contours, key=cv2.contourArea))
-    quad = _quad_of(hull.reshape(-1, 2).astype(np.float64))
+    quad = _quad_of(hull)
+    if quad is None or cv2.contourArea(quad.astype(np.float32)) < 0.85 * area:
+        return None
+    return quad
+
+
+_LOG = np.log1p(np.arange(256, dtype=np.float32))  # log brightness of each grey level
+
+
+@dataclass
+class _SheetEdges:
+    """What the sheet's outline is judged by, on the copy it is looked for in."""
+
+    canny: np.ndarray  # Canny's edges of the log brightness (uint8)
+    edges: np.ndarray  # … grown by 2 px
+    wide: np.ndarray  # … by 2 + SHEET_BLOB_REACH px
+    grey: np.ndarray  # the blurred grey copy (uint8); its log brightness is ``_LOG[grey]``
+    shape: tuple[int, int]
+
+
+def _sheet_edges(blur: np.ndarray) -> _SheetEdges:
+    import cv2
+
+    table = np.clip(_LOG * (255.0 / _LOG[-1]), 0, 255).astype(np.uint8)
+    canny = cv2.Canny(cv2.LUT(blur, table), 12, 30)
+    edges = cv2.dilate(canny, np.ones((5, 5), np.uint8))
+    wide = cv2.dilate(edges, np.ones((2 * SHEET_BLOB_REACH + 1,) * 2, np.uint8))
+    return _SheetEdges(canny, edges, wide, blur, blur.shape)
+
+
+def _seen_along(e: _SheetEdges, p: np.ndarray, normal: np.ndarray, wide: bool = False
+                ) -> np.ndarray:
+    """Per point ``p`` (n × 2, px indices) of a side whose inward normal is ``normal``:
+    whether the sheet's edge is there (an edge within 2 px, or ``SHEET_BLOB_REACH`` more if
+    ``wide``, brighter inside than outside by ``SHEET_EDGE_STEP``). Points at the picture's
+    border count as seen (the sheet runs on beyond it); points off the picture do not."""
+    h, w = e.shape
+    top = np.array([w - 1, h - 1])
+    ij = np.rint(p).astype(np.intp)
+    inside = (ij >= 0).all(axis=1) & (ij <= top).all(axis=1)
+    border = inside & ((ij <= 1).any(axis=1) | (ij >= top - 1).any(axis=1))
+    a = np.clip(np.rint(p + SHEET_ACROSS_PX * normal).astype(np.intp), 0, top)
+    b = np.clip(np.rint(p - SHEET_ACROSS_PX * normal).astype(np.intp), 0, top)
+    np.clip(ij, 0, top, out=ij)
+    step = _LOG[e.grey[a[:, 1], a[:, 0]]] - _LOG[e.grey[b[:, 1], b[:, 0]]]
+    edge = (e.wide if wide else e.edges)[ij[:, 1], ij[:, 0]] > 0
+    return inside & ((edge & (step > SHEET_EDGE_STEP)) | border)
+
+
+def _sides_seen(e: _SheetEdges, quad: np.ndarray) -> np.ndarray:
+    """The share of each side of ``quad`` (integer px corners of Otsu's outline) along
+    which the sheet's edge is seen (:func:`_seen_along`, ``wide``: Otsu's outline lies a few
+    px inside the edge, its corners rounded)."""
+    centre = quad.mean(axis=0)
+    out = np.zeros(4)
+    for i in range(4):
+        a, b = quad[i], quad[(i + 1) % 4]
+        length = float(np.linalg.norm(b - a))
+        if length < 2:
+            return out
+        t = np.linspace(0.05, 0.95, max(int(length * 0.9), 2))
+        p = a + np.outer(t, b - a)
+        nrm = np.array([-(b - a)[1], (b - a)[0]]) / length
+        if nrm @ (centre - a) < 0:
+            nrm = -nrm
+        out[i] = _seen_along(e, p, nrm, wide=True).mean()
+    return out
+
+
+def _sheet_of_lines(e: _SheetEdges, hull: np.ndarray, lit_area: float) -> np.ndarray | None:
+    """The sheet as four straight edges (px indices, TL, TR, BR, BL), or None: of the
+    quadrilaterals made by two lines of each of the two directions of the lit blob's outline
+    (``hull``, px indices) — OpenCV's Hough transform of the edges, the ``SHEET_LINES``
+    strongest distinct lines within ``SHEET_LINE_TURN`` of each — that hold the whole blob, are covered by
+    it for at least ``SHEET_LIT_SHARE`` and are seen as the sheet's edge along
+    ``SHEET_LINE_SEEN`` of each side, the one seen along the most of its outline; its sides
+    refitted to their edge pixels and moved ``SHEET_INSET_PX`` inwards. Each line's edge is judged once along its whole length
+    (both ways round) and every candidate's sides read off its running sums."""
+    import cv2
+
+    h, w = e.shape
+    votes = max(int(0.12 * min(h, w)), 20)
+    got = cv2.HoughLines(e.canny, 1, np.pi / 180, votes)
+    if got is None:
+        return None
+    hull = cv2.approxPolyDP(hull.astype(np.float32).reshape(-1, 1, 2), 1.0, True)
+    hull = hull.reshape(-1, 2).astype(np.float64)
+    rect = cv2.minAreaRect(hull.astype(np.float32))
+    axis = np.radians(rect[2])  # one direction of the blob; the other is 90° from it
+    fams: list[list[tuple[float, float]]] = [[], []]
+    for rho, theta in got.reshape(-1, 2):
+        # the line's direction is theta + 90°; its angle to the blob's axes, modulo 180°
+        d = (theta + np.pi / 2 - axis) % np.pi
+        near = np.radians(SHEET_LINE_TURN)
+        fam = 0 if min(d, np.pi - d) <= near else 1 if abs(d - np.pi / 2) <= near else None
+        if fam is None or len(fams[fam]) >= SHEET_LINES:
+            continue
+        if any(abs(rho - r) < 6 and abs(theta - t) < np.radians(3)
+               or abs(rho + r) < 6 and abs(theta - t) > np.pi - np.radians(3)
+               for r, t in fams[fam]):
+            continue  # a near-duplicate of a stronger line
+        fams[fam].append((float(rho), float(theta)))
+    if len(fams[0]) < 2 or len(fams[1]) < 2:
+        return None
+    lines = np.array(fams[0] + fams[1])
+    na = len(fams[0])
+    rho, theta = lines[:, 0], lines[:, 1]
+    nrm = np.stack([np.cos(theta), np.sin(theta)], axis=1)  # x cos + y sin = rho
+    base = nrm * rho[:, None]
+    u = np.stack([-np.sin(theta), np.cos(theta)], axis=1)
+    # each line's edge seen, both ways round, by unit steps of its parameter t across the picture
+    span = float(np.hypot(h, w))
+    t_all = np.arange(-span, span + 1.0)
+    seen = np.zeros((2, len(lines), len(t_all) + 1), np.int32)  # inside along +normal, −normal
+    for i in range(len(lines)):
+        p = base[i] + np.outer(t_all, u[i])
+        keep = np.flatnonzero((p[:, 0] >= -1) & (p[:, 0] <= w + 1) & (p[:, 1] >= -1)
+                              & (p[:, 1] <= h + 1))
+        seen[0, i, keep + 1] = _seen_along(e, p[keep], nrm[i])
+        seen[1, i, keep + 1] = _seen_along(e, p[keep], -nrm[i])
+    np.cumsum(seen, axis=2, out=seen)
+    # corners: every line of one direction with every line of the other
+    ia, ib = np.triu_indices(na, 1)
+    jc, jd = np.triu_indices(len(lines) - na, 1)
+    jc, jd = jc + na, jd + na
+    a1, a2 = np.repeat(ia, len(jc)), np.repeat(ib, len(jc))
+    b1, b2 = np.tile(jc, len(ia)), np.tile(jd, len(ia))
+
+    def cross(i, j):
+        det = nrm[i, 0] * nrm[j, 1] - nrm[i, 1] * nrm[j, 0]
+        with np.errstate(divide="ignore", invalid="ignore"):
+            x = (rho[i] * nrm[j, 1] - rho[j] * nrm[i, 1]) / det
+            y = (rho[j] * nrm[i, 0] - rho[i] * nrm[j, 0]) / det
+        return np.stack([x, y], axis=-1)
+
+    quads = np.stack([cross(a1, b1), cross(b1, a2), cross(a2, b2), cross(b2, a1)], axis=1)
+    ok = np.isfinite(quads).all(axis=(1, 2))
+    quads = np.where(ok[:, None, None], quads, 0.0)
+    margin = 0.05 * max(h, w)
+    ok &= ((quads[..., 0] > -margin) & (quads[..., 0] < w + margin)
+           & (quads[..., 1] > -margin) & (quads[..., 1] < h + margin)).all(axis=1)
+    edge = np.roll(quads, -1, axis=1) - quads
+    nxt = np.roll(edge, -1, axis=1)
+    turn = edge[..., 0] * nxt[..., 1] - edge[..., 1] * nxt[..., 0]
+    ok &= (turn > 0).all(axis=1) | (turn < 0).all(axis=1)  # convex
+    area = 0.5 * np.abs((quads[..., 0] * np.roll(quads[..., 1], -1, axis=1)
+                         - quads[..., 1] * np.roll(quads[..., 0], -1, axis=1)).sum(axis=1))
+    ok &= (area * SHEET_LIT_SHARE <= lit_area) & (area <= 0.97 * h * w)
+    # the blob inside: every point of its outline on the inner side of each line
+    centre = quads.mean(axis=1)
+    sides = np.stack([b1, a2, b2, a1], axis=1)  # the line of each side, from corner k to k + 1
+    sign = np.sign(np.einsum("nkd,nkd->nk", nrm[sides], centre[:, None, :]) - rho[sides])
+    off = hull @ nrm.T - rho  # (points, lines)
+    inside = (off[:, sides] * sign[None] >= -SHEET_HULL_SLACK * max(h, w)).all(axis=(0, 2))
+    ok &= inside
+    if not ok.any():
+        return None
+    # seen along each side: between the parameters of its two corners on its line
+    seen_len = np.zeros(len(quads))
+    worst = np.ones(len(quads))
+    for k in range(4):
+        line = sides[:, k]
+        c0, c1 = quads[:, k], quads[:, (k + 1) % 4]
+        t0 = np.einsum("nd,nd->n", c0 - base[line], u[line])
+        t1 = np.einsum("nd,nd->n", c1 - base[line], u[line])
+        lo_t, hi_t = np.minimum(t0, t1), np.maximum(t0, t1)
+        i0 = np.clip(np.round(lo_t + span).astype(np.intp), 0, len(t_all))
+        i1 = np.clip(np.round(hi_t + span).astype(np.intp), 0, len(t_all))
+        way = (sign[:, k] < 0).astype(np.intp)
+        got_k = seen[way, line, i1] - seen[way, line, i0]
+        length = np.maximum(hi_t - lo_t, 1.0)
+        seen_len += got_k
+        worst = np.minimum(worst, got_k / length)
+    ok &= worst >= SHEET_LINE_SEEN
+    if not ok.any():
+        return None
+    best = quads[np.flatnonzero(ok)[np.argmax(seen_len[ok])]]
+    pts = _nonzero_xy(e.edges).astype(np.float64)
+    quad = _order_quad(best)
     if quad is None:
         return None
-    if cv2.contourArea(quad.astype(np.float32)) < 0.85 * area:
-        return None  # not four-sided (a partly hidden or folded sheet)
-    return (quad + 0.5) / f
+    refined = _lines_of_sides(pts, quad, band=3.0)
+    return _inset(quad if refined is None else refined, SHEET_INSET_PX)
+
+
+def _inset(quad: np.ndarray, d: float) -> np.ndarray:
+    """A convex quadrilateral with each side moved inwards by ``d`` px."""
+    centre = quad.mean(axis=0)
+    lines = []
+    for i in range(4):
+        p, q = quad[i], quad[(i + 1) % 4]
+        u = (q - p) / max(float(np.linalg.norm(q - p)), 1e-9)
+        n = np.array([-u[1], u[0]])
+        if n @ (centre - p) < 0:
+            n = -n
+        lines.append((p + d * n, u))
+    out = _corners(lines)
+    return quad if out is None else out
 
 
 def _quad_of(hull: np.ndarray) -> np.ndarray | None:
