@@ -429,7 +429,7 @@ SHEET_LINE_SEEN = 0.6  # … else four straight edges seen along 60 % of each si
 SHEET_EDGE_STEP = 0.1  # across a side, log brightness steps up by this inwards (paper > desk)
 SHEET_LIT_SHARE = 0.2  # the lit part of the paper (Otsu's blob) covers this much of it
 SHEET_SPLITS = 1  # no sheet seen: the brighter class is split again (Otsu's) this often
-SHEET_ACROSS_PX = 5.0  # the brightness step across a side is taken this far either side
+SHEET_ACROSS_PX = 5.0  # the brightness step: inside this far, outside this far and twice as far
 SHEET_BLOB_REACH = 4  # Otsu's outline lies within this many px more of the sheet's edge
 SHEET_LINES = 12  # the strongest straight edges of each of the sheet's two directions …
 SHEET_LINE_TURN = 30.0  # … within 30° of the blob's axes
@@ -557,7 +557,8 @@ def _seen_along(e: _SheetEdges, p: np.ndarray, normal: np.ndarray, wide: bool = 
                 ) -> np.ndarray:
     """Per point ``p`` (n × 2, px indices) of a side whose inward normal is ``normal``:
     whether the sheet's edge is there (an edge within 2 px, or ``SHEET_BLOB_REACH`` more if
-    ``wide``, brighter inside than outside by ``SHEET_EDGE_STEP``). Points at the picture's
+    ``wide``, brighter inside than outside by ``SHEET_EDGE_STEP``, ``SHEET_ACROSS_PX`` and
+    twice as far out: a printed line is dark on its own width only). Points at the picture's
     border count as seen (the sheet runs on beyond it); points off the picture do not."""
     h, w = e.shape
     top = np.array([w - 1, h - 1])
@@ -565,9 +566,11 @@ def _seen_along(e: _SheetEdges, p: np.ndarray, normal: np.ndarray, wide: bool = 
     inside = (ij >= 0).all(axis=1) & (ij <= top).all(axis=1)
     border = inside & ((ij <= 1).any(axis=1) | (ij >= top - 1).any(axis=1))
     a = np.clip(np.rint(p + SHEET_ACROSS_PX * normal).astype(np.intp), 0, top)
-    b = np.clip(np.rint(p - SHEET_ACROSS_PX * normal).astype(np.intp), 0, top)
     np.clip(ij, 0, top, out=ij)
-    step = _LOG[e.grey[a[:, 1], a[:, 0]]] - _LOG[e.grey[b[:, 1], b[:, 0]]]
+    step = np.full(len(p), np.inf, np.float32)
+    for d in (SHEET_ACROSS_PX, 2 * SHEET_ACROSS_PX):  # the desk goes on; a printed line does not
+        b = np.clip(np.rint(p - d * normal).astype(np.intp), 0, top)
+        np.minimum(step, _LOG[e.grey[a[:, 1], a[:, 0]]] - _LOG[e.grey[b[:, 1], b[:, 0]]], out=step)
     edge = (e.wide if wide else e.edges)[ij[:, 1], ij[:, 0]] > 0
     return inside & ((edge & (step > SHEET_EDGE_STEP)) | border)
 

@@ -63,3 +63,19 @@ def test_a_shadow_edge_on_the_desk_is_not_taken_for_the_sheet():
     cv2.ellipse(shade, (300, 600), (420, 700), 0.0, 0, 360, 1.0, -1)
     img *= 1 - 0.5 * cv2.GaussianBlur(shade, (0, 0), 30)
     assert photo.find_sheet(np.clip(img, 0, 255).astype(np.uint8)) is None
+
+
+def test_a_printed_box_on_a_page_that_fills_the_picture_is_not_the_sheet():
+    """A scan of 田字格 paper: the grid's quarters are bright blobs inside printed lines, whose
+    inner edges are brighter inside than just outside; a printed line is dark on its own
+    width only, so the box is not taken for the sheet."""
+    rng = np.random.default_rng(7)
+    img = np.full((H, W), 238.0, np.float32)
+    box = np.array([[40, 200], [860, 210], [855, 1030], [35, 1020]], np.int32)
+    cv2.polylines(img, [box], True, 110.0, 5, cv2.LINE_AA)
+    cv2.line(img, (447, 205), (445, 1025), 150.0, 2, cv2.LINE_AA)
+    cv2.line(img, (37, 610), (857, 620), 150.0, 2, cv2.LINE_AA)
+    cv2.line(img, (420, 300), (380, 900), 40.0, 14, cv2.LINE_AA)  # the writing
+    img = cv2.GaussianBlur(img, (0, 0), 1.0) + rng.normal(0, 2.0, (H, W))
+    found = photo.find_sheet(np.clip(img, 0, 255).astype(np.uint8))
+    assert found is None or float(np.abs(found - [[0, 0], [W, 0], [W, H], [0, H]]).max()) < 0.03 * H
