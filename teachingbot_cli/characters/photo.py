@@ -428,6 +428,7 @@ SHEET_EDGE_SEEN = 0.8  # the outline's sides are edges of the sheet along 80 % o
 SHEET_LINE_SEEN = 0.6  # … else four straight edges seen along 60 % of each side make it
 SHEET_EDGE_STEP = 0.1  # across a side, log brightness steps up by this inwards (paper > desk)
 SHEET_LIT_SHARE = 0.2  # the lit part of the paper (Otsu's blob) covers this much of it
+SHEET_PAD = 0.02  # a rectified sheet is searched for its box with 2 % of blank paper around
 SHEET_SPLITS = 1  # no sheet seen: the brighter class is split again (Otsu's) this often
 SHEET_ACROSS_PX = 5.0  # the brightness step: inside this far, outside this far and twice as far
 SHEET_BLOB_REACH = 4  # Otsu's outline lies within this many px more of the sheet's edge
@@ -786,17 +787,24 @@ def _corners(lines: list[tuple[np.ndarray, np.ndarray]]) -> np.ndarray | None:
     return np.array(out)
 
 
-def find_box(darkness: np.ndarray) -> np.ndarray | None:
+def find_box(darkness: np.ndarray, margin: float = 0.0) -> np.ndarray | None:
     """The printed writing box in an (upright, roughly rectified) picture given as its
     darkness, 0–255 (for lines of any colour, the darkest channel's: ``print_darkness``):
     the largest roughly square four-sided outline of thin lines, its corners refined by
-    line fits (TL, TR, BR, BL; continuous px), or None.
+    line fits (TL, TR, BR, BL; continuous px), or None. ``margin``: a share of the long side
+    of blank paper put around the picture first, so that a box whose side runs along its
+    edge (a rectified sheet's, the box filling the paper's width) is looked for whole.
 
     When no outline closes (a faint or blurred print broken into dashes by the threshold, a
     side in a shadow), the box is looked for among the map's straight lines
     (:func:`_square_of_lines`)."""
     import cv2
 
+    if margin > 0:
+        pad = int(round(margin * max(darkness.shape)))
+        box = find_box(cv2.copyMakeBorder(darkness, pad, pad, pad, pad, cv2.BORDER_CONSTANT,
+                                          value=0.0))
+        return None if box is None else box - pad
     h, w = darkness.shape
     # the darkness locally thresholded
     dark8 = np.clip(darkness, 0, 255).astype(np.uint8)
@@ -983,7 +991,8 @@ def _without_markers(bgr, grey8, box_mm, size, frame, key, detection, pyramid=No
     if frame in ("auto", "box"):
         dark = print_darkness(flat)
         dark *= 255.0
-        box = find_box(dark)
+        # in a rectified sheet, the box may lie at its edge
+        box = find_box(dark, margin=SHEET_PAD if quad is not None else 0.0)
     if box is not None:
         import cv2
 

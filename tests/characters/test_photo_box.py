@@ -88,3 +88,15 @@ def test_the_line_search_takes_no_lines_that_go_on_beyond_their_corners():
                                cv2.ADAPTIVE_THRESH_MEAN_C, cv2.THRESH_BINARY, 31, -12)
     found = photo._square_of_lines(bw)
     assert found is not None and _err(found + 0.5) < 3.0
+
+
+def test_a_box_along_the_pictures_edge_is_found_with_a_margin_of_blank_paper():
+    """A rectified sheet whose box fills the paper's width: its right side, a faint print,
+    runs along the picture's edge, half of it cut off, where the local threshold (which
+    repeats the border) does not show it."""
+    edge = BOX.copy()
+    edge[1, 0] = edge[2, 0] = float(W)
+    page = _page([(edge[i], edge[(i + 1) % 4], 1e9, 0.0) for i in range(4)], value=60.0)
+    assert photo.find_box(page) is None
+    found = photo.find_box(page, margin=0.02)
+    assert found is not None and float(np.abs(found - edge).max()) < 3.0
