@@ -477,7 +477,9 @@ def find_sheet(grey8: np.ndarray, pyramid: sheet.Pyramid | None = None) -> np.nd
                 return None
             continue
         comp, hull, area = found
-        quad = _blob_quad(comp, hull, area)
+        if _fills(comp, area):
+            continue  # the paper fills the picture (or the desk is as bright): no outline
+        quad = _blob_quad(hull, area)
         if edges is None:
             edges = _sheet_edges(blur)
         if quad is not None and _sides_seen(edges, quad).min() >= SHEET_EDGE_SEEN:
@@ -512,18 +514,18 @@ def _blob(mask: np.ndarray) -> tuple[np.ndarray, np.ndarray, float] | None:
     return comp, hull, area
 
 
-def _blob_quad(comp: np.ndarray, hull: np.ndarray, area: float) -> np.ndarray | None:
-    """The four corners of Otsu's paper blob (integer px), or None when it is not a sheet: it
-    fills the picture (97 % of it, or touches three of its sides), or its convex outline has
-    not four sides covering 85 % of it (a partly hidden or folded sheet)."""
+def _fills(comp: np.ndarray, area: float) -> bool:
+    """Whether a blob fills the picture: 97 % of it, or touching three of its sides."""
+    sh, sw = comp.shape
+    touches = int(comp[0].any()) + int(comp[-1].any()) + int(comp[:, 0].any()) + int(comp[:, -1].any())
+    return area > 0.97 * sh * sw or touches >= 3
+
+
+def _blob_quad(hull: np.ndarray, area: float) -> np.ndarray | None:
+    """The four corners of a paper blob's convex outline (integer px), or None when it has
+    not four sides covering 85 % of the blob (a partly hidden or folded sheet)."""
     import cv2
 
-    sh, sw = comp.shape
-    if area > 0.97 * sh * sw:
-        return None
-    touches = int(comp[0].any()) + int(comp[-1].any()) + int(comp[:, 0].any()) + int(comp[:, -1].any())
-    if touches >= 3:
-        return None  # the paper fills the picture
     quad = _quad_of(hull)
     if quad is None or cv2.contourArea(quad.astype(np.float32)) < 0.85 * area:
         return None

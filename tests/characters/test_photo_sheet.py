@@ -47,7 +47,7 @@ def test_a_sheet_cut_by_a_shadow_is_found_by_its_edges(shadow):
     blur = cv2.GaussianBlur(small, (0, 0), 2.0)
     _, mask = cv2.threshold(blur, 0, 255, cv2.THRESH_BINARY + cv2.THRESH_OTSU)
     lit = photo._blob(mask)
-    quad = None if lit is None else photo._blob_quad(*lit)
+    quad = None if lit is None or photo._fills(lit[0], lit[2]) else photo._blob_quad(*lit[1:])
     # the lit paper alone is not the sheet
     assert quad is None or _err((quad + 0.5) * H / photo.FIND_PX) > 0.05
     found = photo.find_sheet(grey)
