@@ -5,8 +5,9 @@
 1. **markers** (:mod:`~teachingbot_cli.characters.sheet`): the ArUco markers of a printed
    practice sheet give the box's homography — position, size, perspective and which way is up
    — and its QR label names the writing;
-2. **sheet**: without markers, the paper is found against the desk (a large, bright, unsaturated
-   region with four sides), its perspective is undone and it is turned upright (portrait);
+2. **sheet**: without markers, the paper is found against the desk (a large, bright region with
+   four sides, each an edge of the sheet; when a shadow cuts it, the four straight edges around
+   its lit part), its perspective is undone and it is turned upright (portrait);
 3. **box**: inside the sheet (or the whole picture when the paper fills it) the printed writing
    box — the largest square outline, e.g. the outer square of 田字格/米字格 practice paper —
    gives the homography; without one, the frame is the writing's own extent (**ink**), where
