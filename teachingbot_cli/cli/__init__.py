@@ -182,8 +182,17 @@ def app_for(argv: list[str]) -> typer.Typer:
     return make_app((COMMANDS[command],) if command else COMMAND_MODULES)
 
 
+SMALL_MATRIX_THREADS = ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS")
+"""Set to one thread unless the user has set them: the project's matrices are small (a few
+hundred a side at most), and a pool of BLAS threads only costs start-up — OpenBLAS starts one
+per core as NumPy is imported, a third of a short call's CPU time. Sessions use one thread
+in any case (``study.runner.one_blas_thread``)."""
+
+
 def main() -> None:
     """Console-script entry point."""
+    for name in SMALL_MATRIX_THREADS:  # before anything imports NumPy
+        os.environ.setdefault(name, "1")
     try:
         sys.exit(app_for(sys.argv[1:])())
     finally:

@@ -117,3 +117,28 @@ def test_consoles_are_made_on_first_use():
     assert lazy._console is None
     assert lazy.width == 77 and lazy.real.stderr
     assert lazy.real is lazy.real
+
+
+def test_the_entry_point_runs_blas_on_one_thread_unless_told_otherwise(tmp_path):
+    """NumPy is imported after the entry point has set one BLAS thread; a user's own setting
+    is kept."""
+    import os
+    import subprocess
+    import sys
+
+    probe = ("import os, sys; sys.argv = ['tb', '--version']\n"
+             "from teachingbot_cli.cli import main\n"
+             "try:\n    main()\nexcept SystemExit:\n    pass\n"
+             "import numpy  # noqa: F401\n"
+             "from threadpoolctl import threadpool_info\n"
+             "print(os.environ['OPENBLAS_NUM_THREADS'],"
+             " max(i['num_threads'] for i in threadpool_info()))\n")
+    env = {k: v for k, v in os.environ.items() if not k.endswith("_NUM_THREADS")}
+    out = subprocess.run([sys.executable, "-c", probe], env=env, cwd=tmp_path,
+                         capture_output=True, text=True, timeout=120)
+    assert out.returncode == 0, out.stderr
+    assert out.stdout.split()[-2:] == ["1", "1"], out.stdout
+    env["OPENBLAS_NUM_THREADS"] = "2"
+    out = subprocess.run([sys.executable, "-c", probe], env=env, cwd=tmp_path,
+                         capture_output=True, text=True, timeout=120)
+    assert out.stdout.split()[-2] == "2", out.stdout
