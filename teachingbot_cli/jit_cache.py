@@ -20,7 +20,8 @@ PACKAGE_DIR = Path(__file__).resolve().parent
 
 KERNEL_SOURCES = ("control/controller.py", "control/safety.py", "robot/interface.py",
                   "robot/mujoco_sim.py", "robot/fr3.py", "style/em.py", "learner/hand.py",
-                  "characters/icp_kernel.py", "characters/graph_kernel.py")
+                  "characters/icp_kernel.py", "characters/graph_kernel.py",
+                  "characters/stroke_kernel.py")
 """Every file that defines a compiled kernel or a layout one compiles in."""
 
 

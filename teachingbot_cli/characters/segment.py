@@ -57,6 +57,7 @@ from teachingbot_cli.characters.graph import Graph, walk_back
 from teachingbot_cli.characters.reference import ReferenceCharacter, ink_bbox
 from teachingbot_cli.characters.types import Waypoints
 from teachingbot_cli.errors import DataError
+from teachingbot_cli.jit_cache import numba_loaded
 
 Frame = Literal["box", "ink"]
 Status = Literal["found", "doubtful", "missing"]
@@ -605,24 +606,61 @@ def _node_distances(uv: np.ndarray, dense: np.ndarray, first: tuple) -> np.ndarr
     return node_dist
 
 
+def _compiled():
+    """:mod:`.stroke_kernel` where numba is loaded already (the study's process), else None."""
+    if not numba_loaded():
+        return None
+    from teachingbot_cli.characters import stroke_kernel
+
+    return stroke_kernel
+
+
+def _dense(stroke: np.ndarray) -> np.ndarray:
+    """A registered stroke resampled at ½ px (at least its two ends)."""
+    return skeleton.resample(stroke, max(int(skeleton.polyline_length(stroke) * 2), 2))
+
+
+def _compiled_distances(kernel, uv: np.ndarray, dense: np.ndarray, reach: float, whole: bool
+                        ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(``_node_distances`` if ``whole``, and ``_entry_costs``' nodes and costs) of a finite
+    resampled stroke by :func:`.stroke_kernel.stroke_distances`: the same numbers."""
+    s = skeleton.arc_length(dense)
+    half = s <= s[-1] / 2 + 1e-9
+    near_d, cost, node = kernel.stroke_distances(uv, dense, s, half, float(reach),
+                                                 ENDPOINT_WEIGHT, ALONG_WEIGHT, whole)
+    near = np.flatnonzero(near_d <= reach)
+    return node, near, cost[near]
+
+
 def _stroke_path(graph: skeleton.SkeletonGraph, stroke: np.ndarray, sigma: float,
-                 reach: float) -> np.ndarray:
+                 reach: float, uv: np.ndarray | None = None) -> np.ndarray:
     """Cheapest skeleton path from near the start to near the end of a registered ``stroke``
-    (node indices; empty when there is no ink near one of its halves)."""
+    (node indices; empty when there is no ink near one of its halves). ``uv``: ``graph.uv``,
+    if made already."""
     n = graph.n
-    uv = graph.uv
-    dense = skeleton.resample(stroke, max(int(skeleton.polyline_length(stroke) * 2), 2))
-    first = _first_half(uv, dense)
-    node_dist = _node_distances(uv, dense, first)
-    rows, cols, costs = _edge_costs(graph, node_dist, sigma)
-    starts, start_cost = _entry_costs(uv, stroke, reach, dense, first)
-    ends, end_cost = _entry_costs(uv, stroke[::-1], reach)
+    if uv is None:
+        uv = graph.uv
+    dense = _dense(stroke)
+    back = stroke[::-1]
+    dense_back = _dense(back)
+    kernel = _compiled()
+    if kernel is not None and np.isfinite(dense).all() and np.isfinite(dense_back).all():
+        uv = np.ascontiguousarray(uv, dtype=float)
+        node_dist, starts, start_cost = _compiled_distances(kernel, uv, dense, reach, True)
+        _, ends, end_cost = _compiled_distances(kernel, uv, dense_back, reach, False)
+    else:
+        first = _first_half(uv, dense)
+        node_dist = _node_distances(uv, dense, first)
+        starts, start_cost = _entry_costs(uv, stroke, reach, dense, first)
+        ends, end_cost = _entry_costs(uv, back, reach, dense_back)
     if len(starts) == 0 or len(ends) == 0:
         return np.zeros(0, dtype=np.int64)
+    rows, cols, costs = _edge_costs(graph, node_dist, sigma)
     src, snk = n, n + 1
-    r = np.r_[rows, np.full(len(starts), src), ends]
-    c = np.r_[cols, starts, np.full(len(ends), snk)]
-    w = np.r_[costs, start_cost + 1e-6, end_cost + 1e-6]
+    cat = np.concatenate
+    r = cat((rows, np.full(len(starts), src, dtype=np.int64), ends))
+    c = cat((cols, starts, np.full(len(ends), snk, dtype=np.int64)))
+    w = cat((costs, start_cost + 1e-6, end_cost + 1e-6))
     dist, pred = Graph.from_edges(r, c, w, n + 2).dijkstra(src)
     if not np.isfinite(dist[snk]):
         return np.zeros(0, dtype=np.int64)
@@ -764,23 +802,25 @@ def segment_coverage(coverage: np.ndarray, reference: ReferenceCharacter,
 
     ref_box = reference.ink_bbox()
     ref_wp = reference.waypoints
-    reg = register.register_to_skeleton(ref_wp, graph.uv, ref_box, ink_bbox(ink),
+    uv = graph.uv
+    reg = register.register_to_skeleton(ref_wp, uv, ref_box, ink_bbox(ink),
                                         prune_starts=bridge_px > 0)
     registered = [register.apply(reg.matrix, s) for s in ref_wp]
     if graph.n:
-        registered = [register.shift_stroke(s, graph.uv, 2.0 * cfg.tolerance_px,
+        registered = [register.shift_stroke(s, uv, 2.0 * cfg.tolerance_px,
                                             cfg.corridor_px) for s in registered]
 
     paths: list[np.ndarray] = []
     for stroke in registered:
         reach = 2.0 * cfg.tolerance_px
-        p = _stroke_path(graph, stroke, cfg.corridor_px, reach)
+        p = _stroke_path(graph, stroke, cfg.corridor_px, reach, uv)
         paths.append(_prolong_along_branch(graph, p, 4 * reach, stroke, cfg.tolerance_px)
                      if len(p) else p)
 
     strokes_out: list[np.ndarray] = []
     statuses: list[StrokeStatus] = []
     dense_found: list[np.ndarray | None] = []
+    deg = graph.degrees()
     for p, stroke in zip(paths, registered, strict=True):
         n_k = len(stroke)
         if len(p) < 2:
@@ -788,8 +828,7 @@ def segment_coverage(coverage: np.ndarray, reference: ReferenceCharacter,
             strokes_out.append(np.full((n_k, 2), np.nan))
             statuses.append(StrokeStatus("missing", 0.0, NO_INK_NEAR))
             continue
-        pts = skeleton.smooth(graph.uv[p], reference.extraction.smoothing_px)
-        deg = graph.degrees()
+        pts = skeleton.smooth(uv[p], reference.extraction.smoothing_px)
         end_r = [float(radius[tuple(graph.rc[q])]) if deg[q] <= 1 else 0.0
                  for q in (p[0], p[-1])]
         pts = _extend_ends(pts, ink, end_r, reference.extraction.end_margin_px)

@@ -246,3 +246,67 @@ def test_node_distances_from_the_first_half_and_the_rest_are_the_whole_strokes()
             dense[-1] = np.nan
         got = segment._node_distances(uv, dense, segment._first_half(uv, dense))
         assert np.array_equal(got, skeleton.nearest_distances(uv, dense), equal_nan=True)
+
+
+def test_the_compiled_stroke_distances_are_the_numpy_functions_bit_for_bit():
+    """Where numba is loaded the path search takes its node distances and entry costs from
+    one compiled pass (``stroke_kernel``); they must be those of ``_first_half``,
+    ``_node_distances`` and ``_entry_costs``, bit for bit: nodes on pixel centres (many
+    equal distances), strokes long, short and of one point repeated, no nodes, reaches that
+    take in no node, every one, or one exactly at the reach."""
+    import numba
+
+    if numba.config.DISABLE_JIT:
+        pytest.skip("numba's JIT is disabled (NUMBA_DISABLE_JIT): no compiled loops to compare")
+    from teachingbot_cli.characters import segment, skeleton, stroke_kernel
+
+    rng = np.random.default_rng(5)
+    for k in range(80):
+        uv = np.round(rng.uniform(0, 128, (int(rng.integers(0, 300)), 2))) + 0.5
+        pts = np.cumsum(rng.normal(0, 3, (int(rng.integers(2, 30)), 2)), axis=0) + 64
+        if k % 4 == 0:
+            pts = np.round(pts * 2) / 2  # on the half-pixel lattice: ties
+        if k % 10 == 0:
+            pts[:] = pts[0]
+        reach = [0.0, 0.7, 6.0, 500.0][k % 4]
+        dense = segment._dense(pts)
+        if k % 5 == 1 and len(uv):  # a node exactly at the reach of the stroke's start
+            reach = float(skeleton.pairwise_distances(uv[:1], dense[:1])[0, 0])
+        first = segment._first_half(uv, dense)
+        want_node = segment._node_distances(uv, dense, first)
+        want_near, want_cost = segment._entry_costs(uv, pts, reach, dense, first)
+        node, near, cost = segment._compiled_distances(stroke_kernel, uv, dense, reach, True)
+        assert np.array_equal(node, want_node), k
+        assert np.array_equal(near, want_near) and near.dtype == want_near.dtype, k
+        assert np.array_equal(cost, want_cost), k
+        none, near_only, cost_only = segment._compiled_distances(stroke_kernel, uv, dense,
+                                                                 reach, False)
+        assert len(none) == 0
+        assert np.array_equal(near_only, want_near) and np.array_equal(cost_only, want_cost)
+
+
+def test_writings_are_the_same_with_the_compiled_stroke_search_or_without(refs, monkeypatch):
+    """The whole segmentation of distorted renders is the same, bit for bit, with the path
+    search's compiled distances (numba loaded) or numpy's."""
+    import numba
+
+    if numba.config.DISABLE_JIT:
+        pytest.skip("numba's JIT is disabled (NUMBA_DISABLE_JIT): no compiled loops to compare")
+    from teachingbot_cli.characters import segment
+
+    assert segment._compiled() is not None
+    rng = np.random.default_rng(17)
+    images = [(Distortion.random(rng, 128).render(ref.data), ref)
+              for ref in refs.values() for _ in range(2)]
+
+    def run():
+        return [extract_writing(img, ref) for img, ref in images]
+
+    compiled = run()
+    monkeypatch.setattr(segment, "_compiled", lambda: None)
+    plain = run()
+    for a, b in zip(compiled, plain, strict=True):
+        assert a.statuses == b.statuses
+        assert a.issues == b.issues and a.unexplained_px == b.unexplained_px
+        for wa, wb in zip(a.waypoints, b.waypoints, strict=True):
+            assert np.array_equal(wa, wb, equal_nan=True)
