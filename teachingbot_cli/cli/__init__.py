@@ -198,6 +198,6 @@ def main() -> None:
     finally:
         # Everything is written and closed by now. The interpreter's last garbage collection
         # would walk every object the imports made (numpy, OpenCV, pydantic's schemas) to find
-        # cycles that no longer matter: a fifth of a short call's time. Frozen objects are
+        # cycles that no longer matter: ~0.05–0.1 s of a short call. Frozen objects are
         # skipped; exit handlers and module teardown still run.
         gc.freeze()

@@ -12,8 +12,8 @@ if TYPE_CHECKING:
 
 class LazyConsole:
     """A rich ``Console`` made on first use. A command whose output is JSON (``--json``, the
-    machine-readable calls a script makes per photo) never imports rich, a fifth of its
-    start-up beyond the interpreter's."""
+    machine-readable calls a script makes per photo) never imports rich (~25 ms of every
+    such call)."""
 
     def __init__(self, **options: Any) -> None:
         self._options = options
