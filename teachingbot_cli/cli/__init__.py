@@ -19,6 +19,7 @@ from typer.core import TyperGroup
 
 from teachingbot_cli.cli.console import err_console, escape
 from teachingbot_cli.errors import StorageError, TBError, describe_os_error
+from teachingbot_cli.threads import default_one_thread
 
 # The top-level commands and the module that registers each (one module per command group;
 # each defines ``register(app)``). A call builds only the group it invokes.
@@ -182,17 +183,9 @@ def app_for(argv: list[str]) -> typer.Typer:
     return make_app((COMMANDS[command],) if command else COMMAND_MODULES)
 
 
-SMALL_MATRIX_THREADS = ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS")
-"""Set to one thread unless the user has set them: the project's matrices are small (a few
-hundred a side at most), and a pool of BLAS threads only costs start-up — OpenBLAS starts one
-per core as NumPy is imported, a third of a short call's CPU time. Sessions use one thread
-in any case (``study.runner.one_blas_thread``)."""
-
-
 def main() -> None:
     """Console-script entry point."""
-    for name in SMALL_MATRIX_THREADS:  # before anything imports NumPy
-        os.environ.setdefault(name, "1")
+    default_one_thread()  # before anything imports NumPy
     try:
         sys.exit(app_for(sys.argv[1:])())
     finally:

@@ -20,8 +20,7 @@ from typing import Any
 from teachingbot_cli.errors import TBError
 from teachingbot_cli.study.participants import check_slots, load_participant
 from teachingbot_cli.study.protocol import Protocol, load_protocol
-
-THREAD_ENV = ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS", "NUMBA_NUM_THREADS")
+from teachingbot_cli.threads import THREAD_ENV
 
 
 @dataclass(frozen=True)
