@@ -29,7 +29,6 @@ from __future__ import annotations
 
 import hashlib
 import os
-import tempfile
 import threading
 import zipfile
 from collections.abc import Sequence
@@ -290,24 +289,19 @@ def _read_stored(path, data: CharacterData, n_waypoints: int, image_size: int,
 def _store(ref: ReferenceCharacter, path) -> None:
     """Write ``ref`` to ``path`` atomically (concurrent processes may store the same one); an
     unwritable cache only costs the speed-up."""
-    tmp = None
+    import io
+
+    from teachingbot_cli.config import atomic_write_bytes
+
+    blob = io.BytesIO()
+    np.savez_compressed(blob, image=ref.image, stroke_images=np.stack(ref.stroke_images),
+                        waypoints=np.concatenate(ref.waypoints.strokes),
+                        medians_px=np.concatenate(ref.medians_px.strokes),
+                        counts=np.asarray(ref.counts, dtype=np.int64))
     try:
-        os.makedirs(os.path.dirname(path), exist_ok=True)
-        fd, tmp = tempfile.mkstemp(dir=os.path.dirname(path), prefix=".ref-", suffix=".npz")
-        with os.fdopen(fd, "wb") as f:
-            np.savez_compressed(f, image=ref.image,
-                                stroke_images=np.stack(ref.stroke_images),
-                                waypoints=np.concatenate(ref.waypoints.strokes),
-                                medians_px=np.concatenate(ref.medians_px.strokes),
-                                counts=np.asarray(ref.counts, dtype=np.int64))
-        os.chmod(tmp, 0o644)
-        os.replace(tmp, path)
+        atomic_write_bytes(path, blob.getvalue())
     except OSError:
-        if tmp is not None:
-            try:
-                os.unlink(tmp)
-            except OSError:
-                pass
+        pass
 
 
 def reference_for(protocol, char: str, source: CharacterSource | None = None
