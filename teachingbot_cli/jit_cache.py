@@ -51,3 +51,14 @@ def numba_loaded() -> bool:
     than the compiled loops save on one photo."""
     numba = sys.modules.get("numba")
     return numba is not None and not numba.config.DISABLE_JIT
+
+
+def optional_kernels(module: str):  # noqa: ANN201 - a module
+    """The kernel module ``module`` (imported, so compiled or loaded from the cache) where
+    numba is loaded already (:func:`numba_loaded`), else None: the caller runs its plain
+    numpy functions."""
+    if not numba_loaded():
+        return None
+    import importlib
+
+    return importlib.import_module(module)

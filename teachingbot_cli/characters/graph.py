@@ -25,7 +25,7 @@ from functools import cached_property
 
 import numpy as np
 
-from teachingbot_cli.jit_cache import numba_loaded
+from teachingbot_cli.jit_cache import optional_kernels
 
 UNREACHED = -9999
 """A predecessor where there is none (the source, or a node not reached): SciPy's value."""
@@ -33,11 +33,7 @@ UNREACHED = -9999
 
 def _compiled():
     """:mod:`.graph_kernel` where numba is loaded already (the study's process), else None."""
-    if not numba_loaded():
-        return None
-    from teachingbot_cli.characters import graph_kernel
-
-    return graph_kernel
+    return optional_kernels("teachingbot_cli.characters.graph_kernel")
 
 
 class Graph:

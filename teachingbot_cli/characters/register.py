@@ -30,7 +30,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from teachingbot_cli.characters.types import Waypoints
-from teachingbot_cli.jit_cache import numba_loaded
+from teachingbot_cli.jit_cache import optional_kernels
 
 ITERATIONS = 40
 CAUCHY_PX = 3.0
@@ -153,11 +153,7 @@ def _compiled():
     make the 270 registrations of a session cheap; a single photo (``tb characters extract``)
     would spend more on importing numba than it saves, so it runs the numpy functions here.
     The two differ by float rounding only (tests/characters/test_register.py)."""
-    if not numba_loaded():
-        return None
-    from teachingbot_cli.characters import icp_kernel
-
-    return icp_kernel
+    return optional_kernels("teachingbot_cli.characters.icp_kernel")
 
 
 def _points(a) -> np.ndarray:

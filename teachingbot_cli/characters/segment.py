@@ -57,7 +57,7 @@ from teachingbot_cli.characters.graph import Graph, walk_back
 from teachingbot_cli.characters.reference import ReferenceCharacter, ink_bbox
 from teachingbot_cli.characters.types import Waypoints
 from teachingbot_cli.errors import DataError
-from teachingbot_cli.jit_cache import numba_loaded
+from teachingbot_cli.jit_cache import optional_kernels
 
 Frame = Literal["box", "ink"]
 Status = Literal["found", "doubtful", "missing"]
@@ -608,11 +608,7 @@ def _node_distances(uv: np.ndarray, dense: np.ndarray, first: tuple) -> np.ndarr
 
 def _compiled():
     """:mod:`.stroke_kernel` where numba is loaded already (the study's process), else None."""
-    if not numba_loaded():
-        return None
-    from teachingbot_cli.characters import stroke_kernel
-
-    return stroke_kernel
+    return optional_kernels("teachingbot_cli.characters.stroke_kernel")
 
 
 def _dense(stroke: np.ndarray) -> np.ndarray:
