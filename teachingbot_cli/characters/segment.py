@@ -629,13 +629,11 @@ def _compiled_distances(kernel, uv: np.ndarray, dense: np.ndarray, reach: float,
 
 
 def _stroke_path(graph: skeleton.SkeletonGraph, stroke: np.ndarray, sigma: float,
-                 reach: float, uv: np.ndarray | None = None) -> np.ndarray:
+                 reach: float) -> np.ndarray:
     """Cheapest skeleton path from near the start to near the end of a registered ``stroke``
-    (node indices; empty when there is no ink near one of its halves). ``uv``: ``graph.uv``,
-    if made already."""
+    (node indices; empty when there is no ink near one of its halves)."""
     n = graph.n
-    if uv is None:
-        uv = graph.uv
+    uv = graph.uv
     dense = _dense(stroke)
     back = stroke[::-1]
     dense_back = _dense(back)
@@ -809,7 +807,7 @@ def segment_coverage(coverage: np.ndarray, reference: ReferenceCharacter,
     paths: list[np.ndarray] = []
     for stroke in registered:
         reach = 2.0 * cfg.tolerance_px
-        p = _stroke_path(graph, stroke, cfg.corridor_px, reach, uv)
+        p = _stroke_path(graph, stroke, cfg.corridor_px, reach)
         paths.append(_prolong_along_branch(graph, p, 4 * reach, stroke, cfg.tolerance_px)
                      if len(p) else p)
 

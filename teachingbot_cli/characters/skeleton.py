@@ -24,7 +24,7 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 from dataclasses import dataclass
-from functools import cache
+from functools import cache, cached_property
 from typing import Literal
 
 import numpy as np
@@ -128,9 +128,12 @@ class SkeletonGraph:
     adjacency: Graph
     shape: tuple[int, int]
 
-    @property
+    @cached_property
     def uv(self) -> np.ndarray:
-        return self.rc[:, ::-1].astype(float) + 0.5
+        """Made once (read-only: every user shares it)."""
+        uv = self.rc[:, ::-1].astype(float) + 0.5
+        uv.setflags(write=False)
+        return uv
 
     @property
     def n(self) -> int:
