@@ -30,6 +30,7 @@ from typing import Literal
 import numpy as np
 
 from teachingbot_cli.characters.graph import Graph, walk_back
+from teachingbot_cli.filters import gaussian_1d
 
 Thinning = Literal["guo_hall", "zhang_suen"]
 
@@ -247,29 +248,6 @@ def smooth(points: np.ndarray, sigma_px: float, step_px: float = 0.25) -> np.nda
     tail = 2 * dense[-1] - dense[-2:-pad - 2:-1]
     ext = np.concatenate([head, dense, tail], axis=0)
     return gaussian_1d(ext, sigma)[pad:pad + n]
-
-
-def gaussian_1d(x: np.ndarray, sigma: float, truncate: float = 4.0) -> np.ndarray:
-    """Gaussian smoothing along the first axis, the ends continued by their edge values.
-
-    The same kernel (radius ``int(truncate·σ + ½)``, normalised samples) and the same order of
-    floating-point operations as ``scipy.ndimage.gaussian_filter1d(x, σ, axis=0,
-    mode="nearest")``, whose results it reproduces bit for bit (a test checks it), without
-    importing ``scipy.ndimage`` (a tenth of a second of every command's start-up).
-    """
-    x = np.asarray(x, float)
-    radius = int(truncate * float(sigma) + 0.5)
-    k = np.arange(-radius, radius + 1)
-    weights = np.exp(-0.5 / (sigma * sigma) * k ** 2)
-    weights = weights / weights.sum()
-    n = len(x)
-    padded = np.concatenate([np.repeat(x[:1], radius, axis=0), x,
-                             np.repeat(x[-1:], radius, axis=0)])
-    out = padded[radius:radius + n] * weights[radius]
-    for j in range(radius, 0, -1):  # outermost pair first, as scipy's symmetric correlation
-        out = out + (padded[radius - j:radius - j + n] + padded[radius + j:radius + j + n]) \
-            * weights[radius + j]
-    return out
 
 
 def polyline_length(points: np.ndarray) -> float:

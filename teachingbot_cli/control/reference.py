@@ -35,6 +35,7 @@ import numpy as np
 
 from teachingbot_cli.characters.types import PenPath, Waypoints
 from teachingbot_cli.errors import DataError
+from teachingbot_cli.filters import gaussian_1d
 
 if TYPE_CHECKING:
     from teachingbot_cli.control.config import ImpedanceConfig, TrajectoryConfig
@@ -468,7 +469,6 @@ def corner_warp(spline, corner_length_m: float, smoothing_m: float, n_waypoints:
     (never seen) falls back to no warp.
     """
     from scipy.interpolate import CubicSpline
-    from scipy.ndimage import gaussian_filter1d
 
     m = max(400, 20 * n_waypoints)
     ug = np.linspace(0.0, 1.0, m + 1)
@@ -479,7 +479,7 @@ def corner_warp(spline, corner_length_m: float, smoothing_m: float, n_waypoints:
     kappa = np.abs(d1[:, 0] * d2[:, 1] - d1[:, 1] * d2[:, 0]) / speed**3
     dsigma = (speed[1:] + speed[:-1]) / 2 * np.diff(ug)
     if smoothing_m > 0:  # grid steps are near-uniform in arc length (chord-length spline)
-        kappa = gaussian_filter1d(kappa, smoothing_m / dsigma.mean(), mode="nearest")
+        kappa = gaussian_1d(kappa, smoothing_m / dsigma.mean())
     w = 1.0 + corner_length_m * kappa
     lam = np.concatenate(([0.0], np.cumsum((w[1:] + w[:-1]) / 2 * dsigma)))
     lam /= lam[-1]

@@ -10,10 +10,10 @@ first, guidance on both (see :mod:`teachingbot_cli.learner.learning`).
 from __future__ import annotations
 
 import numpy as np
-from scipy.ndimage import gaussian_filter1d
 
 from teachingbot_cli.characters.page import Page
 from teachingbot_cli.characters.source import CharacterData
+from teachingbot_cli.filters import gaussian_1d
 
 
 def arc_length(curve: np.ndarray) -> np.ndarray:
@@ -46,7 +46,7 @@ def smooth(curve: np.ndarray, sigma_m: float, n: int) -> np.ndarray:
     fine_n = max(16, int(np.ceil(length / (sigma_m / 4))) + 1)
     fine = resample(curve, fine_n)
     sig = sigma_m / (length / (fine_n - 1))
-    out = gaussian_filter1d(fine, sig, axis=0, mode="nearest")
+    out = gaussian_1d(fine, sig)
     out[0], out[-1] = fine[0], fine[-1]
     return resample(out, n)
 

@@ -29,9 +29,9 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-from scipy.ndimage import gaussian_filter1d
 
 from teachingbot_cli.errors import DataError, TBError
+from teachingbot_cli.filters import gaussian_1d
 from teachingbot_cli.style.checks import stroke_array
 from teachingbot_cli.style.config import ViapointsConfig
 
@@ -64,7 +64,7 @@ def curvature(points: np.ndarray, smoothing: float = 0.0) -> np.ndarray:
         return np.zeros(n)
     dt = 1.0 / (n - 1)
     if smoothing > 0:
-        p = gaussian_filter1d(p, smoothing * (n - 1), axis=0, mode="nearest")
+        p = gaussian_1d(p, smoothing * (n - 1))
     d1 = np.gradient(p, dt, axis=0, edge_order=2)
     d2 = np.gradient(d1, dt, axis=0, edge_order=2)
     cross = np.abs(d1[:, 0] * d2[:, 1] - d1[:, 1] * d2[:, 0])

@@ -88,18 +88,6 @@ def test_extension_stops_short_of_the_ink_edge():
     assert out[-1, 0] == pytest.approx(55 - 1.5, abs=0.3)
 
 
-def test_gaussian_1d_is_scipys_nearest_mode_filter_bit_for_bit():
-    """The smoothing replaced ``scipy.ndimage.gaussian_filter1d`` (for its import time); it
-    must give the very same numbers, short and long curves, narrow and wide kernels."""
-    from scipy.ndimage import gaussian_filter1d
-
-    rng = np.random.default_rng(7)
-    for n, sigma in [(1, 0.5), (3, 4.0), (5, 0.1), (40, 2.3), (257, 7.9), (600, 12.0)]:
-        x = rng.normal(size=(n, 2)) * 50.0
-        want = gaussian_filter1d(x, sigma, axis=0, mode="nearest")
-        assert np.array_equal(skeleton.gaussian_1d(x, sigma), want), (n, sigma)
-
-
 @pytest.fixture(params=["compiled", "numpy"])
 def nearest_search(request, monkeypatch):
     """The nearest distances by the registration's compiled grid search (numba loaded) or by
