@@ -26,7 +26,11 @@ calls the hand, then ticks and writes the torque. A simulated robot that offers
 ``fused_stepper`` runs the tick and its physics step in one native call instead (the same
 numbers, bit for bit), and a hand that offers a compiled force (``CompiledHand``, the simulated
 learner's) is called inside that call too; any other robot goes through ``read``/``write``.
-Nothing is allocated per tick.
+Nothing is allocated per tick. The tick's helpers and the safety rules are compiled into it
+(numba ``inline="always"``), and the tick into the fused step (:func:`tick_table`): a call
+between compiled functions passes each array as its fields and counts its references, which
+cost ~8 % of a simulated tick; inlined, the numbers are the same bit for bit (only their
+order of operations matters, and that is the source's).
 
 The kernels are compiled once and cached on disk (numba ``cache=True``, ~10 s otherwise), in a
 folder named by a digest of their sources (:mod:`teachingbot_cli.jit_cache`).
@@ -204,7 +208,7 @@ def _mat_view_compiled(a, offset, rows, cols):
     return impl
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def _log_row(log, t, x, vel, xd, vd, kd, bd, fhat, tau, mode):
     """One row of the 1 kHz log, in the L_* column layout (mode 0 law, 1 stopping, 2 fading)."""
     log[L_T] = t
@@ -221,7 +225,7 @@ def _log_row(log, t, x, vel, xd, vd, kd, bd, fhat, tau, mode):
     log[L_MODE] = mode
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def _cholesky6(jac, lam2, L):
     """L Lᵀ = J Jᵀ + λ² I (6×6), L stored row-major in ``L`` (36)."""
     n = jac.shape[1]
@@ -240,7 +244,7 @@ def _cholesky6(jac, lam2, L):
                 L[6 * r + c] = acc / L[6 * c + c]
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def _chol_solve6(L, b):
     """b ← (L Lᵀ)⁻¹ b, in place."""
     for r in range(6):
@@ -276,7 +280,7 @@ def _begin_stop(k, rule, value, limit, x, mem):
         mem[M_B0 + a] = mem[M_B_OK + a]
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def tick(k, s, ref, p, mem, events, logs, tau, w):
     """One control tick: state buffer ``s`` → torque ``tau``; returns RUNNING/STOPPING/DONE.
 
@@ -525,6 +529,34 @@ def tick(k, s, ref, p, mem, events, logs, tau, w):
             return DONE
         return STOPPING
     return RUNNING
+
+
+# a tick's arrays as one table of (address, rows, columns) rows, columns 0 for vectors (a fused
+# robot's step, ``robot.mujoco_sim``): one argument instead of eight, for a call from compiled
+# code as from Python (each array argument costs a call ~75 ns from Python, and its fields and
+# reference counts in compiled code)
+T_STATE, T_REF, T_P, T_MEM, T_EVENTS, T_LOGS, T_TAU, T_W, T_SIZE = range(9)
+
+
+@njit(cache=True, inline="always")
+def table_vec(views, i):
+    """Row ``i`` of a table of arrays as a vector."""
+    return carray(f64_at(views[i, 0]), views[i, 1])
+
+
+@njit(cache=True, inline="always")
+def table_mat(views, i):
+    """Row ``i`` of a table of arrays as a matrix."""
+    return carray(f64_at(views[i, 0]), (views[i, 1], views[i, 2]))
+
+
+@njit(cache=True)
+def tick_table(k, views):
+    """:func:`tick` on the arrays of rows T_STATE … T_W of ``views``: the same numbers. The tick
+    is compiled into this function whole, so that a fused step calls it with two arguments."""
+    return tick(k, table_vec(views, T_STATE), table_mat(views, T_REF), table_vec(views, T_P),
+                table_vec(views, T_MEM), table_mat(views, T_EVENTS), table_mat(views, T_LOGS),
+                table_vec(views, T_TAU), table_vec(views, T_W))
 
 
 # ----------------------------------------------------------------------------- settings

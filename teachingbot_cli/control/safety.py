@@ -17,7 +17,8 @@ x_h = (1 − s) x_d⁰ + s x_stop, ẋ_h = (1 − s) ẋ_d⁰, K_h = (1 − s) K
 B_h = (1 − s) B⁰ + s B_hold; it holds for ``stop_hold_s`` and the trial ends. When the state
 itself is not finite the law cannot be evaluated, so the torque fades to the compensation
 torque instead. The rate limit acts on every tick in every mode, so the command never jumps.
-The functions here are compiled (numba) and allocate nothing.
+The functions here are compiled (numba) and allocate nothing; the tick compiles them into itself
+(``inline="always"``: no call and no reference counts per rule and tick).
 """
 
 from __future__ import annotations
@@ -122,7 +123,7 @@ def events_from_table(table: np.ndarray, dt: float, stop_rule: int, stop_tick: i
 
 
 # ----------------------------------------------------------------------------- compiled rules
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def record(events, rule, tick, value, limit):
     """Count one activation of ``rule``; keep the first tick and the worst value."""
     if events[rule, EV_COUNT] == 0:
@@ -135,7 +136,7 @@ def record(events, rule, tick, value, limit):
     events[rule, EV_COUNT] += 1
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def smoothstep(u):
     """3u² − 2u³ on [0, 1]: C¹, zero slope at both ends."""
     if u <= 0.0:
@@ -145,15 +146,16 @@ def smoothstep(u):
     return u * u * (3.0 - 2.0 * u)
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def all_finite(a):
-    for v in a.ravel():
+    # .flat, not .ravel(): numba's ravel reshapes through a C helper on every call
+    for v in a.flat:
         if not np.isfinite(v):
             return False
     return True
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def clamp_stiffness(k, k_min, k_max, out):
     """out ← clamp(k, k_min, k_max) per axis; returns the axis clamped by the most (−1 if none)."""
     worst = -1
@@ -175,7 +177,7 @@ def clamp_stiffness(k, k_min, k_max, out):
     return worst
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def bound_error(e, e_max):
     """Scale the error vector e (in place) to length ≤ e_max; returns its length before."""
     n = np.sqrt(e[0] * e[0] + e[1] * e[1] + e[2] * e[2])
@@ -186,7 +188,7 @@ def bound_error(e, e_max):
     return n
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def saturate(tau, tau_max):
     """Clip τ to ±τ_max per joint, in place; returns the largest |τ| that was clipped and that
     joint's τ_max (on a tie the first joint's), or (0, 0) if none was."""
@@ -204,7 +206,7 @@ def saturate(tau, tau_max):
     return worst, limit
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def rate_limit(tau, tau_prev, step):
     """Keep |τ − τ_prev| ≤ step per joint, in place; returns the largest |Δτ| asked for."""
     worst = 0.0
@@ -219,7 +221,7 @@ def rate_limit(tau, tau_prev, step):
     return worst
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def joint_position_violation(q, q_min, q_max, margin):
     """How far (rad) the worst joint is past its limit minus margin (≤ 0: inside)."""
     worst = -np.inf
@@ -237,7 +239,7 @@ def joint_velocity_ratio(dq, dq_max):
     return worst
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def velocity_envelope(dist, v_max, offset, decel):
     """The FR3's speed limit towards a position limit ``dist`` rad away:
     min(v_max, max(0, −offset + √(2 decel dist))) (rad/s; 0 at and past the limit)."""
@@ -249,7 +251,7 @@ def velocity_envelope(dist, v_max, offset, decel):
     return v if v < v_max else v_max
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def joint_velocity_envelope_ratio(q, dq, dq_max, v_max, offset, decel, q_min, q_max):
     """max_i of q̇_i over its limit in its direction of motion (> 1: violated).
 
@@ -275,7 +277,7 @@ def joint_velocity_envelope_ratio(q, dq, dq_max, v_max, offset, decel, q_min, q_
     return worst
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def box_violation(x, box):
     """How far (m) x is outside box = [x_lo, x_hi, y_lo, y_hi, z_lo, z_hi] (≤ 0: inside)."""
     worst = -np.inf

@@ -68,7 +68,7 @@ HAND_OK, HAND_LOST = 0, 1
 """Results of the compiled force: a force, or no position along the stroke (a NaN state)."""
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def hand_force(t, x0, x1, v0, v1, v2, d, out):
     """F_h at time ``t`` into ``out`` (3,): the hand's whole per-tick work, on its data ``d``.
 
@@ -150,7 +150,8 @@ def hand_force(t, x0, x1, v0, v1, v2, d, out):
                    types.CPointer(types.float64), types.int64, types.CPointer(types.float64)),
        cache=True)
 def _hand_force_c(t, x, v, data, n, out):
-    """``hand_force`` behind the C signature of ``robot.interface.CompiledHand``."""
+    """``hand_force`` behind the C signature of ``robot.interface.CompiledHand`` (compiled into
+    it: ``hand_force`` is ``inline="always"``)."""
     return hand_force(t, x[0], x[1], v[0], v[1], v[2], carray(data, n), carray(out, 3))
 
 

@@ -13,7 +13,9 @@ Nothing is allocated per tick.
 compiled tick and this physics step in one native call, so that a tick costs one crossing from
 Python instead of several. It computes exactly what ``read``/``write`` compute (a test compares
 the logs bit for bit); a real robot has no such path and needs none (its loop is paced by the
-robot, not by the CPU).
+robot, not by the CPU). Its parts are compiled into it (numba ``inline="always"``: the tick
+through ``control.controller.tick_table``, the physics step, its state kernels), so that a tick
+makes no calls between compiled functions but MuJoCo's and the hand's.
 
 The simulated robot behaves like the FR3 seen through libfranka:
 
@@ -38,7 +40,26 @@ from numba import carray, njit, types
 from numba.extending import intrinsic
 
 from teachingbot_cli.control.config import RobotConfig, SceneConfig
-from teachingbot_cli.control.controller import DONE, M_R, P_DT, RUNNING, f64_at, mat_view, tick
+from teachingbot_cli.control.controller import (
+    DONE,
+    M_R,
+    P_DT,
+    RUNNING,
+    T_EVENTS,
+    T_LOGS,
+    T_MEM,
+    T_P,
+    T_REF,
+    T_SIZE,
+    T_STATE,
+    T_TAU,
+    T_W,
+    f64_at,
+    mat_view,
+    table_mat,
+    table_vec,
+    tick_table,
+)
 from teachingbot_cli.errors import RobotFault
 from teachingbot_cli.robot.interface import HAND_FAILED, N_JOINTS, STATE_LAYOUT, RobotState
 from teachingbot_cli.robot.model import HANDLE_SITE, JOINT_NAMES, TIP_SITE, PinocchioArm, fr3_limits
@@ -148,7 +169,7 @@ def _call_hand(typingctx, fn, t, x, v, data, n, out):
     return sig, codegen
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def _pre_step(tau, hand_ws, buf, tip_w, handle_w, com_w, passive_g, passive_d, consts,
               ctrl, xfrc, tau_passive, truth):
     """ctrl ← τ; pen body wrench ← hand at the handle + drag at the tip; passive part of τ_J."""
@@ -193,7 +214,7 @@ def _pre_step(tau, hand_ws, buf, tip_w, handle_w, com_w, passive_g, passive_d, c
         xfrc[5] += r0 * g1 - r1 * g0
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def _post_step(qpos, qvel, qfrc_act, qfrc_con, qfrc_bias, touch, tau_passive, tip_w, tip_xmat,
                anchors, axes, body_com, mass_full, contact_known, consts, buf, truth):
     """τ_J of the finished step, then the new state (into the RobotState buffer ``buf``)."""
@@ -258,7 +279,7 @@ def _post_step(qpos, qvel, qfrc_act, qfrc_con, qfrc_bias, touch, tau_passive, ti
             buf[S_MASS + n * i + j] = mass_full[i, j]
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def _physics_step(tau, hand_ws, buf, truth, consts, own, addr, observe):
     """One tick of the scene: τ and forces in, ``mj_step2`` + ``mj_step1``, the new state out
     (``observe``; otherwise the caller observes). Returns OK or DIVERGED (MuJoCo warned and
@@ -294,9 +315,11 @@ def _physics_step(tau, hand_ws, buf, truth, consts, own, addr, observe):
 
 
 # the arrays of a fused step, passed as one table of (address, rows, columns) rows: a call from
-# Python costs ~75 ns per array argument, which at 13 arrays was a tenth of the whole tick
-(V_REF, V_P, V_MEM, V_EVENTS, V_LOGS, V_TAU, V_W, V_TRUTH_LOG, V_BUF, V_TRUTH, V_CONSTS, V_OWN,
- V_SIZE) = range(13)
+# Python costs ~75 ns per array argument, which at 13 arrays was a tenth of the whole tick; the
+# tick's own arrays first, in the rows of ``control.controller.tick_table``
+V_BUF, V_REF, V_P, V_MEM, V_EVENTS, V_LOGS, V_TAU, V_W = (T_STATE, T_REF, T_P, T_MEM, T_EVENTS,
+                                                          T_LOGS, T_TAU, T_W)
+V_TRUTH_LOG, V_TRUTH, V_CONSTS, V_OWN, V_SIZE = range(T_SIZE, T_SIZE + 5)
 
 
 def _view_table(arrays: list[np.ndarray]) -> np.ndarray:
@@ -309,17 +332,10 @@ def _view_table(arrays: list[np.ndarray]) -> np.ndarray:
     return table
 
 
-@njit(cache=True, inline="always")
-def _vec(views, i):
-    return carray(f64_at(views[i, 0]), views[i, 1])
+_vec, _mat = table_vec, table_mat
 
 
 @njit(cache=True, inline="always")
-def _mat(views, i):
-    return carray(f64_at(views[i, 0]), (views[i, 1], views[i, 2]))
-
-
-@njit(cache=True)
 def _controlled_step(k, hand_ws, views, addr, hand):
     """The compiled hand's force (if ``hand[0]``, its function's address), the controller's
     tick on the current state, then the physics step: one native call. Returns the tick's
@@ -332,8 +348,7 @@ def _controlled_step(k, hand_ws, views, addr, hand):
         if _call_hand(hand[0], k * p[P_DT], b + 8 * S_POS, b + 8 * S_VEL, hand[1], hand[2],
                       hand_ws.ctypes.data) != 0:
             return HAND_FAILED
-    code = tick(k, buf, _mat(views, V_REF), p, _vec(views, V_MEM),
-                _mat(views, V_EVENTS), _mat(views, V_LOGS), tau, _vec(views, V_W))
+    code = tick_table(k, views)
     if _physics_step(tau, hand_ws, buf, truth, _vec(views, V_CONSTS), _vec(views, V_OWN), addr,
                      True) != OK:
         return DIVERGED
