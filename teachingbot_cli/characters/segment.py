@@ -832,7 +832,7 @@ def segment_coverage(coverage: np.ndarray, reference: ReferenceCharacter,
 
     statuses = _judge(statuses, dense_found, registered, cfg)
     unexplained, issues, near = _unexplained(graph, radius, dense_found, registered, cfg,
-                                             end_hooks=bridge_px > 0)
+                                             end_hooks=bridge_px > 0, gap_px=bridge_px)
     for k in near:
         s = statuses[k]
         if s.status == "found":
@@ -853,10 +853,11 @@ def segment_coverage(coverage: np.ndarray, reference: ReferenceCharacter,
 
 
 BRIDGE_COST = 2.0  # a bridged gap costs twice its length in the path search
+BRIDGE_TURN_DEG = 35.0  # a gap is bridged within this angle of the end's outward tangent
 
 
-def bridge_gaps(graph: skeleton.SkeletonGraph, max_px: float, max_turn_deg: float = 35.0
-                ) -> skeleton.SkeletonGraph:
+def bridge_gaps(graph: skeleton.SkeletonGraph, max_px: float,
+                max_turn_deg: float = BRIDGE_TURN_DEG) -> skeleton.SkeletonGraph:
     """The skeleton graph with *gap edges* across dry-pen breaks.
 
     From every free end (a node of degree 1) an edge goes to the nearest node of another piece
@@ -971,7 +972,7 @@ def _judge(statuses: list[StrokeStatus], found: list[np.ndarray | None],
 
 def _unexplained(graph: skeleton.SkeletonGraph, radius: np.ndarray,
                  found: list[np.ndarray | None], registered: list[np.ndarray],
-                 cfg: SegmentationConfig, end_hooks: bool = False
+                 cfg: SegmentationConfig, end_hooks: bool = False, gap_px: float = 0.0
                  ) -> tuple[float, list[str], set[int]]:
     """Skeleton pieces that no found stroke explains (an extra stroke, a wrong path).
 
@@ -981,7 +982,10 @@ def _unexplained(graph: skeleton.SkeletonGraph, radius: np.ndarray,
     ``max(0.6·extra_ink_px, SPUR_REACH × r)`` from the found strokes, r being the largest
     half-width along the piece (a spur starts in the thick blob of the corner it comes from).
     With ``end_hooks`` (photos) a piece shorter than ``extra_ink_px`` that starts at a found
-    stroke's end is that stroke's hook or landing blot, not extra writing.
+    stroke's end is that stroke's hook or landing blot, not extra writing; and so is one, as
+    short, beyond a dry-pen gap of up to ``gap_px`` past a found stroke's end, in the
+    direction the stroke goes there (within ``BRIDGE_TURN_DEG`` of its last 4 px): the pen
+    went on or landed there and the ink broke off (a path ends where the ink it follows does).
     """
     all_found = [f for f in found if f is not None]
     if graph.n == 0:
@@ -994,6 +998,7 @@ def _unexplained(graph: skeleton.SkeletonGraph, radius: np.ndarray,
         return 0.0, [], set()
     node_radius = radius[graph.rc[:, 0], graph.rc[:, 1]]
     ends = np.array([p for f in all_found for p in (f[0], f[-1])])
+    beyond = _beyond_ends(all_found) if end_hooks and gap_px > 0 else None
     idx = np.flatnonzero(far)
     sub = graph.adjacency.induced(idx)
     n_comp, labels = sub.components()
@@ -1011,6 +1016,9 @@ def _unexplained(graph: skeleton.SkeletonGraph, radius: np.ndarray,
         if end_hooks and length < cfg.extra_ink_px and float(skeleton.nearest_distances(
                 graph.uv[nodes], ends).min()) <= EXPLAINED_PX + 2.0:
             continue
+        if beyond is not None and length < cfg.extra_ink_px and _past_an_end(
+                graph.uv[nodes], beyond, gap_px + EXPLAINED_PX):
+            continue
         total += length
         centre = graph.uv[nodes].mean(axis=0)
         dists = [float(skeleton.nearest_distances(centre[None], r)[0]) for r in registered]
@@ -1019,3 +1027,35 @@ def _unexplained(graph: skeleton.SkeletonGraph, radius: np.ndarray,
         issues.append(f"{length:.0f} px of ink near stroke {k + 1} belong to no stroke "
                       "(an extra stroke?)")
     return total, issues, near
+
+
+def _beyond_ends(found: list[np.ndarray]) -> tuple[np.ndarray, np.ndarray]:
+    """Both ends of every found path and their outward tangents (unit vectors, over the last
+    4 px of the path; a path shorter than that: its chord)."""
+    ends, out = [], []
+    for f in found:
+        s = skeleton.arc_length(f)
+        for p, inner in ((f[0], f[min(int(np.searchsorted(s, 4.0)), len(f) - 1)]),
+                         (f[-1], f[max(int(np.searchsorted(s, s[-1] - 4.0, "right")) - 1, 0)])):
+            d = p - inner
+            n = float(np.hypot(d[0], d[1]))
+            if n > 0:
+                ends.append(p)
+                out.append(d / n)
+    return np.array(ends).reshape(-1, 2), np.array(out).reshape(-1, 2)
+
+
+def _past_an_end(pts: np.ndarray, beyond: tuple[np.ndarray, np.ndarray], max_px: float
+                 ) -> bool:
+    """Whether the point of ``pts`` nearest to some found path's end lies within ``max_px``
+    of it and within ``BRIDGE_TURN_DEG`` of the path's outward tangent there
+    (:func:`_beyond_ends`)."""
+    ends, out = beyond
+    cos_max = np.cos(np.radians(BRIDGE_TURN_DEG))
+    for p, t in zip(ends, out, strict=True):
+        rel = pts - p
+        dist = np.hypot(rel[:, 0], rel[:, 1])
+        j = int(np.argmin(dist))
+        if 0 < dist[j] <= max_px and float(rel[j] @ t) >= cos_max * dist[j]:
+            return True
+    return False

@@ -818,12 +818,12 @@ def test_a_path_half_off_its_stroke_says_how_much_is_far():
 MAIN = _row(20, 10, 49)
 
 
-def _unexplained(pixels, radius=0.0, end_hooks=False, registered=None):
+def _unexplained(pixels, radius=0.0, end_hooks=False, registered=None, gap_px=0.0):
     g = _graph(MAIN + pixels)
     found = [g.uv[[_node(g, r, c) for r, c in MAIN]]]
     registered = registered or [_line(10.5, 49.5, 20.5), _line(10.5, 49.5, 45.5)]
     return segment._unexplained(g, np.full(g.shape, radius, np.float32), found, registered,
-                                CFG, end_hooks)
+                                CFG, end_hooks, gap_px)
 
 
 def test_a_piece_of_skeleton_far_from_every_found_stroke_is_extra_ink():
@@ -882,6 +882,25 @@ def test_a_hook_at_a_stroke_s_end_is_not_extra_with_end_hooks():
     assert _unexplained(at_6, end_hooks=True)[0] == 4.0
     # a hook does not end the search: an extra bar further on is still found
     assert _unexplained(hook + _row(35, 10, 29), end_hooks=True)[0] == 20.0
+
+
+def test_a_short_piece_past_a_dry_pen_gap_in_line_with_a_stroke_s_end_is_not_extra():
+    """The found stroke ends at column 49; a 5 px piece 8 px further along its row is the
+    pen going on after a dry gap (or its landing blot): not extra within the gap reach
+    (``gap_px`` + 3 px) and the bridging angle, extra otherwise."""
+    beyond = _row(20, 57, 61)
+    assert _unexplained(beyond, end_hooks=True)[0] == 5.0  # 8 px: no hook
+    assert _unexplained(beyond, end_hooks=True, gap_px=8.0) == (0.0, [], set())
+    before = _row(20, 0, 2)  # 8 px before its start
+    assert _unexplained(before, end_hooks=True)[0] == 3.0
+    assert _unexplained(before, end_hooks=True, gap_px=8.0) == (0.0, [], set())
+    assert _unexplained(_row(20, 62, 63), end_hooks=True, gap_px=8.0)[0] == 2.0  # 13 px on
+    below = [(r, 49) for r in range(27, 32)]  # as near, but across the stroke's way
+    assert _unexplained(below, end_hooks=True, gap_px=8.0)[0] == 5.0
+    long_piece = _row(20, 53, 63)  # 11 px: a stroke's worth (extra_ink_px), extra
+    assert _unexplained(long_piece, end_hooks=True, gap_px=8.0)[0] == 11.0
+    # only with end hooks (photos)
+    assert _unexplained(beyond, gap_px=8.0)[0] == 5.0
 
 
 def test_skeleton_without_found_strokes_is_all_unexplained():
