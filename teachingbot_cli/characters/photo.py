@@ -58,6 +58,8 @@ SPECK_MM = 2.0  # ink blobs spanning less than this are dust
 DOT_WIDTHS = 3.0  # ... and so are blobs shorter than 3 pen widths (a pen's dot is longer)
 MIN_INK_CONTRAST = 0.04  # ink is at least 4 % darker than the (flattened) paper …
 STRONG_INK = 0.08  # … and some of it at least 8 % (a blank page's print and noise is not)
+FAINT_STRONG_INK = 0.05  # a box with no writing at 8 % is read again at 5 % …
+FAINT_NOISE = 12.0  # … and 12 noise deviations (not 6) above the paper
 GAP_MM = 8.0  # that lie farther than this from the writing (dry-pen pieces lie closer)
 NO_INK_MM = 5.0  # a writing has at least one blob spanning this
 BORDER_MASK = 0.012  # share of the box side masked along its printed border
@@ -1123,9 +1125,12 @@ class InkMask:
 
 
 def ink_mask(dark: np.ndarray, px_per_mm: float, min_contrast: float,
-             follow_weak: bool = False) -> InkMask | None:
+             follow_weak: bool = False, strong_ink: float = STRONG_INK,
+             noise_devs: float = 6.0) -> InkMask | None:
     """Hysteresis threshold of a darkness map; None when nothing stands ``min_contrast`` and
-    six noise deviations out of the paper. (The legacy ``min_contrast`` of
+    ``noise_devs`` noise deviations out of the paper. Strong ink lies ``strong_ink`` and
+    ``noise_devs`` deviations above the paper at least (``STRONG_INK`` and 6; a faint writing's
+    second reading: ``FAINT_STRONG_INK``, ``FAINT_NOISE``). (The legacy ``min_contrast`` of
     ``characters.segmentation`` is an Otsu class difference of a whole image and does not
     apply to a flattened darkness map, where faint pencil under a shadow is ~0.1.)
 
@@ -1140,14 +1145,14 @@ def ink_mask(dark: np.ndarray, px_per_mm: float, min_contrast: float,
     d = cv2.GaussianBlur(dark.astype(np.float32, copy=False), (0, 0), 0.8)
     sample, med, noise = _paper_level(d)
     top = float(np.percentile(sample, 99.7, overwrite_input=True))
-    if top - med < max(min_contrast, 6 * noise):
+    if top - med < max(min_contrast, noise_devs * noise):
         return None
     cand = d[d > med + 3 * noise]
     if cand.size < 20:
         return None
     v8 = np.clip(cand * 255, 0, 255).astype(np.uint8).reshape(-1, 1)
     t_otsu, _ = cv2.threshold(v8, 0, 255, cv2.THRESH_BINARY + cv2.THRESH_OTSU)
-    strong_t = max(float(t_otsu) / 255, med + 6 * noise, med + STRONG_INK)
+    strong_t = max(float(t_otsu) / 255, med + noise_devs * noise, med + strong_ink)
     weak_t = max(med + 4 * noise, med + 0.45 * (strong_t - med), med + MIN_INK_CONTRAST)
     strong = d >= strong_t
     weak = d >= weak_t
@@ -1673,24 +1678,40 @@ def extract_photo(image: np.ndarray, reference: ReferenceCharacter, box_mm: floa
     band = int(round((BORDER_MASK if loc.border_mask else 0.02) * max(hh, ww)))
     if band > 0:
         dark[:band], dark[-band:], dark[:, :band], dark[:, -band:] = 0, 0, 0, 0
-    m = ink_mask(dark, px_mm, MIN_INK_CONTRAST, follow_weak=loc.own_sheet)
-    if m is None:
-        return _no_ink(reference, loc, "nothing darker than the paper in the box")
-    ink = m.ink
-    ink = _drop_edge_blobs(ink, band + int(round(EDGE_BAND * max(hh, ww))))
-    lines_bw = line_map(flat)
-    if band > 0:  # the box's own border is no line across the box
-        lines_bw[:band], lines_bw[-band:], lines_bw[:, :band], lines_bw[:, -band:] = 0, 0, 0, 0
-    ink, n_lines = remove_straight_lines(ink, lines_bw, 0.45 * min(hh, ww),
-                                         PRINTED_LINE_MM * px_mm, flat)
-    blobs = _blobs(ink)
-    pw = pen_width(ink, blobs)
-    ink, n_specks, widest = _drop_specks(ink, SPECK_MM * px_mm, DOT_WIDTHS * pw,
-                                         max(GAP_MM * px_mm, 2.5 * pw), blobs)
-    det.update({"ink_threshold": round(m.threshold, 4), "paper_noise": round(m.noise, 4),
-                "printed_lines_removed": n_lines, "specks_removed": n_specks})
-    if not ink.any() or widest < NO_INK_MM * px_mm:  # (segment.specks_only)
-        return _no_ink(reference, loc, "only specks in the box, no writing")
+    lines_bw = None
+    # a faint writing (pencil in dim light, blurred) may nowhere reach the strong threshold:
+    # on the printed sheet, whose box holds nothing the ink map shows, a box left with no
+    # writing is read once more with a lower one, still FAINT_NOISE noise deviations above
+    # the paper. (Not on other paper: there a faint grey or coloured ruling on a blank page
+    # is read as faint writing.)
+    for strong_ink in (STRONG_INK, FAINT_STRONG_INK) if loc.own_sheet else (STRONG_INK,):
+        m = ink_mask(dark, px_mm, MIN_INK_CONTRAST, follow_weak=loc.own_sheet,
+                     strong_ink=strong_ink, noise_devs=6.0 if strong_ink == STRONG_INK
+                     else FAINT_NOISE)
+        if m is None:
+            why = "nothing darker than the paper in the box"
+            continue
+        ink = _drop_edge_blobs(m.ink, band + int(round(EDGE_BAND * max(hh, ww))))
+        if lines_bw is None:
+            lines_bw = line_map(flat)
+            if band > 0:  # the box's own border is no line across the box
+                lines_bw[:band], lines_bw[-band:], lines_bw[:, :band], lines_bw[:, -band:] = (
+                    0, 0, 0, 0)
+        ink, n_lines = remove_straight_lines(ink, lines_bw, 0.45 * min(hh, ww),
+                                             PRINTED_LINE_MM * px_mm, flat)
+        blobs = _blobs(ink)
+        pw = pen_width(ink, blobs)
+        ink, n_specks, widest = _drop_specks(ink, SPECK_MM * px_mm, DOT_WIDTHS * pw,
+                                             max(GAP_MM * px_mm, 2.5 * pw), blobs)
+        det.update({"ink_threshold": round(m.threshold, 4), "paper_noise": round(m.noise, 4),
+                    "printed_lines_removed": n_lines, "specks_removed": n_specks})
+        if ink.any() and widest >= NO_INK_MM * px_mm:  # (segment.specks_only)
+            if strong_ink != STRONG_INK:
+                det["faint_ink"] = True
+            break
+        why = "only specks in the box, no writing"
+    else:
+        return _no_ink(reference, loc, why)
     if loc.rotation_known:
         return _segment_turned(loc, ink, 0, reference, cfg)
     ink_frames: dict[int, tuple[np.ndarray, np.ndarray]] = {}  # each turn in the ink frame

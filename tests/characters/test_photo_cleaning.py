@@ -41,6 +41,22 @@ def test_a_faint_stroke_strong_only_in_places_is_followed_on_the_printed_sheet()
     assert not followed.ink[stray].any() and not local.ink[stray].any()
 
 
+def test_a_faint_writing_is_read_at_the_lower_strong_threshold_only():
+    """Pencil in dim light: 6 % darker than the paper, nowhere at the strong threshold (8 %),
+    so the first reading finds nothing; the second (5 %, 12 noise deviations) reads it, and
+    still not the paper's noise of a blank box."""
+    dark = _paper()
+    stroke = _line(dark, (20, 100), (180, 100), 0.06)
+    assert photo.ink_mask(dark, 2.0, photo.MIN_INK_CONTRAST, follow_weak=True) is None
+    faint = photo.ink_mask(dark, 2.0, photo.MIN_INK_CONTRAST, follow_weak=True,
+                           strong_ink=photo.FAINT_STRONG_INK, noise_devs=photo.FAINT_NOISE)
+    assert faint is not None and faint.ink[stroke].mean() > 0.95
+    assert not faint.ink[:90].any() and not faint.ink[111:].any()  # nothing off the stroke
+    blank = _paper(noise=0.006, seed=1)
+    assert photo.ink_mask(blank, 2.0, photo.MIN_INK_CONTRAST, follow_weak=True,
+                          strong_ink=photo.FAINT_STRONG_INK, noise_devs=photo.FAINT_NOISE) is None
+
+
 def test_only_a_photo_of_the_printed_sheet_follows_weak_ink():
     """The printed sheet (markers seen) has nothing in its box that the ink map shows, so
     weak ink is followed there; on other paper (printed lines) it is not."""
