@@ -59,7 +59,8 @@ DOT_WIDTHS = 3.0  # ... and so are blobs shorter than 3 pen widths (a pen's dot 
 MIN_INK_CONTRAST = 0.04  # ink is at least 4 % darker than the (flattened) paper …
 STRONG_INK = 0.08  # … and some of it at least 8 % (a blank page's print and noise is not)
 FAINT_STRONG_INK = 0.05  # a box with no writing at 8 % is read again at 5 % …
-FAINT_NOISE = 12.0  # … and 12 noise deviations (not 6) above the paper
+FAINT_NOISE = 12.0  # … and 12 noise deviations (not 6) above the paper, and taken only if
+FAINT_WIDTH_MM = 4.0  # … its lines are no wider than this (a shadow's edge left is wider)
 GAP_MM = 8.0  # that lie farther than this from the writing (dry-pen pieces lie closer)
 NO_INK_MM = 5.0  # a writing has at least one blob spanning this
 BORDER_MASK = 0.012  # share of the box side masked along its printed border
@@ -1682,8 +1683,9 @@ def extract_photo(image: np.ndarray, reference: ReferenceCharacter, box_mm: floa
     # a faint writing (pencil in dim light, blurred) may nowhere reach the strong threshold:
     # on the printed sheet, whose box holds nothing the ink map shows, a box left with no
     # writing is read once more with a lower one, still FAINT_NOISE noise deviations above
-    # the paper. (Not on other paper: there a faint grey or coloured ruling on a blank page
-    # is read as faint writing.)
+    # the paper, and only if its lines are pencil-thin (what the flattening leaves of a hard
+    # shadow's edge is a faint band 5–10 mm wide). (Not on other paper: there a faint grey or
+    # coloured ruling on a blank page is read as faint writing.)
     for strong_ink in (STRONG_INK, FAINT_STRONG_INK) if loc.own_sheet else (STRONG_INK,):
         m = ink_mask(dark, px_mm, MIN_INK_CONTRAST, follow_weak=loc.own_sheet,
                      strong_ink=strong_ink, noise_devs=6.0 if strong_ink == STRONG_INK
@@ -1701,6 +1703,9 @@ def extract_photo(image: np.ndarray, reference: ReferenceCharacter, box_mm: floa
                                              PRINTED_LINE_MM * px_mm, flat)
         blobs = _blobs(ink)
         pw = pen_width(ink, blobs)
+        if strong_ink != STRONG_INK and pw > FAINT_WIDTH_MM * px_mm:
+            why = "only a faint band wider than a pencil line (a shadow's edge), no writing"
+            continue
         ink, n_specks, widest = _drop_specks(ink, SPECK_MM * px_mm, DOT_WIDTHS * pw,
                                              max(GAP_MM * px_mm, 2.5 * pw), blobs)
         det.update({"ink_threshold": round(m.threshold, 4), "paper_noise": round(m.noise, 4),
