@@ -57,6 +57,25 @@ def test_a_faint_writing_is_read_at_the_lower_strong_threshold_only():
                           strong_ink=photo.FAINT_STRONG_INK, noise_devs=photo.FAINT_NOISE) is None
 
 
+def test_a_faint_pencil_line_on_the_printed_sheet_is_read_and_a_faint_wide_band_is_not(refs):
+    """A 丨 6 % darker than the paper (nowhere at the strong threshold) on the printed sheet is
+    read by the second, faint reading; a band as faint but 6 mm wide (what the flattening
+    leaves of a hard shadow's edge) is not writing: no ink."""
+    lab = sheet.SheetLabel("P0-1", "丨/pretest/1", 200.0, 0)
+    layout = sheet.sheet_layout("a4", 200.0)
+    page = sheet.SheetPage(layout, (lab,))
+    px = 3.0
+    x0, y0 = (np.array(layout.origins[0]) * px).astype(int)
+    grey = int(round(255 * (1 - 0.06)))
+    line = sheet.render_page(page, px)
+    cv2.line(line, (x0 + 300, y0 + 120), (x0 + 300, y0 + 480), (grey,) * 3, 2)
+    w = photo.extract_photo(line, refs["丨"], 200.0)
+    assert w.detection.get("faint_ink") and w.statuses[0].status == "found", w.statuses
+    band = sheet.render_page(page, px)
+    cv2.line(band, (x0 + 300, y0 + 120), (x0 + 300, y0 + 480), (grey,) * 3, 18)
+    assert photo.extract_photo(band, refs["丨"], 200.0).no_ink
+
+
 def test_only_a_photo_of_the_printed_sheet_follows_weak_ink():
     """The printed sheet (markers seen) has nothing in its box that the ink map shows, so
     weak ink is followed there; on other paper (printed lines) it is not."""
