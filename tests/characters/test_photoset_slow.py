@@ -21,17 +21,16 @@ GOAL = {"plain": 0.95, "markers": 0.99}
 SHORT = {  # (family, markers): held-out strokes passed, as measured
     ("scan", "markers"): None,
     ("scan", "plain"): None,
-    ("photo", "markers"): "98.5 %",
+    ("photo", "markers"): None,
     ("photo", "plain"): "92.6 %",
-    ("hard", "markers"): "90.4 %",
-    ("hard", "plain"): "57.0 %",
+    ("hard", "markers"): "92.6 %",
+    ("hard", "plain"): "57.8 %",
 }
 JUDGEMENT_SHORT = {  # (family, markers): the held-out judgement counts below 90 % / above 10 %
     ("scan", "plain"): "blank no_ink 8/9, missing reported 7/8",
     ("photo", "plain"): "blank no_ink 8/9, missing 5/8, extra 7/9",
     ("photo", "markers"): "missing reported 7/8",
     ("hard", "plain"): "blank no_ink 7/9, missing 6/8, extra 8/9, false extra 11/45",
-    ("hard", "markers"): "false extra 5/45",
 }
 
 
