@@ -332,27 +332,24 @@ def _view_table(arrays: list[np.ndarray]) -> np.ndarray:
     return table
 
 
-_vec, _mat = table_vec, table_mat
-
-
 @njit(cache=True, inline="always")
 def _controlled_step(k, hand_ws, views, addr, hand):
     """The compiled hand's force (if ``hand[0]``, its function's address), the controller's
     tick on the current state, then the physics step: one native call. Returns the tick's
     code, DIVERGED (the truth row of that tick is then not written) or HAND_FAILED (nothing
     was done)."""
-    buf, tau, truth = _vec(views, V_BUF), _vec(views, V_TAU), _vec(views, V_TRUTH)
-    p = _vec(views, V_P)
+    buf, tau, truth = table_vec(views, V_BUF), table_vec(views, V_TAU), table_vec(views, V_TRUTH)
+    p = table_vec(views, V_P)
     if hand[0] != 0:
         b = views[V_BUF, 0]
         if _call_hand(hand[0], k * p[P_DT], b + 8 * S_POS, b + 8 * S_VEL, hand[1], hand[2],
                       hand_ws.ctypes.data) != 0:
             return HAND_FAILED
     code = tick_table(k, views)
-    if _physics_step(tau, hand_ws, buf, truth, _vec(views, V_CONSTS), _vec(views, V_OWN), addr,
-                     True) != OK:
+    if _physics_step(tau, hand_ws, buf, truth, table_vec(views, V_CONSTS),
+                     table_vec(views, V_OWN), addr, True) != OK:
         return DIVERGED
-    truth_log = _mat(views, V_TRUTH_LOG)
+    truth_log = table_mat(views, V_TRUTH_LOG)
     for a in range(truth.shape[0]):
         truth_log[k, a] = truth[a]
     return code
@@ -364,7 +361,7 @@ def _controlled_run(k, k_end, r_last, hand_ws, views, addr, hand):
     writing (DONE, or RUNNING with the reference index at ``r_last``), fails (DIVERGED,
     HAND_FAILED: that tick was not made) or tick ``k_end - 1`` is made. Returns the last
     tick's index and code."""
-    mem = _vec(views, V_MEM)
+    mem = table_vec(views, V_MEM)
     while True:
         code = _controlled_step(k, hand_ws, views, addr, hand)
         if code == DIVERGED or code == HAND_FAILED or code == DONE:
