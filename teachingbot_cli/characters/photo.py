@@ -58,8 +58,9 @@ SPECK_MM = 2.0  # ink blobs spanning less than this are dust
 DOT_WIDTHS = 3.0  # ... and so are blobs shorter than 3 pen widths (a pen's dot is longer)
 MIN_INK_CONTRAST = 0.04  # ink is at least 4 % darker than the (flattened) paper …
 STRONG_INK = 0.08  # … and some of it at least 8 % (a blank page's print and noise is not)
+STRONG_NOISE = 6.0  # … and 6 noise deviations above the paper
 FAINT_STRONG_INK = 0.05  # a box with no writing at 8 % is read again at 5 % …
-FAINT_NOISE = 12.0  # … and 12 noise deviations (not 6) above the paper, and taken only if
+FAINT_NOISE = 12.0  # … and 12 noise deviations above the paper, and taken only if
 FAINT_WIDTH_MM = 4.0  # … its lines are no wider than this (a shadow's edge left is wider)
 GAP_MM = 8.0  # that lie farther than this from the writing (dry-pen pieces lie closer)
 NO_INK_MM = 5.0  # a writing has at least one blob spanning this
@@ -1127,10 +1128,10 @@ class InkMask:
 
 def ink_mask(dark: np.ndarray, px_per_mm: float, min_contrast: float,
              follow_weak: bool = False, strong_ink: float = STRONG_INK,
-             noise_devs: float = 6.0) -> InkMask | None:
+             noise_devs: float = STRONG_NOISE) -> InkMask | None:
     """Hysteresis threshold of a darkness map; None when nothing stands ``min_contrast`` and
     ``noise_devs`` noise deviations out of the paper. Strong ink lies ``strong_ink`` and
-    ``noise_devs`` deviations above the paper at least (``STRONG_INK`` and 6; a faint writing's
+    ``noise_devs`` deviations above the paper at least (``STRONG_INK``, ``STRONG_NOISE``; a faint writing's
     second reading: ``FAINT_STRONG_INK``, ``FAINT_NOISE``). (The legacy ``min_contrast`` of
     ``characters.segmentation`` is an Otsu class difference of a whole image and does not
     apply to a flattened darkness map, where faint pencil under a shadow is ~0.1.)
@@ -1686,10 +1687,12 @@ def extract_photo(image: np.ndarray, reference: ReferenceCharacter, box_mm: floa
     # the paper, and only if its lines are pencil-thin (what the flattening leaves of a hard
     # shadow's edge is a faint band 5–10 mm wide). (Not on other paper: there a faint grey or
     # coloured ruling on a blank page is read as faint writing.)
-    for strong_ink in (STRONG_INK, FAINT_STRONG_INK) if loc.own_sheet else (STRONG_INK,):
+    readings = [(False, STRONG_INK, STRONG_NOISE)]
+    if loc.own_sheet:
+        readings.append((True, FAINT_STRONG_INK, FAINT_NOISE))
+    for faint, strong_ink, noise_devs in readings:
         m = ink_mask(dark, px_mm, MIN_INK_CONTRAST, follow_weak=loc.own_sheet,
-                     strong_ink=strong_ink, noise_devs=6.0 if strong_ink == STRONG_INK
-                     else FAINT_NOISE)
+                     strong_ink=strong_ink, noise_devs=noise_devs)
         if m is None:
             why = "nothing darker than the paper in the box"
             continue
@@ -1703,7 +1706,7 @@ def extract_photo(image: np.ndarray, reference: ReferenceCharacter, box_mm: floa
                                              PRINTED_LINE_MM * px_mm, flat)
         blobs = _blobs(ink)
         pw = pen_width(ink, blobs)
-        if strong_ink != STRONG_INK and pw > FAINT_WIDTH_MM * px_mm:
+        if faint and pw > FAINT_WIDTH_MM * px_mm:
             why = "only a faint band wider than a pencil line (a shadow's edge), no writing"
             continue
         ink, n_specks, widest = _drop_specks(ink, SPECK_MM * px_mm, DOT_WIDTHS * pw,
@@ -1711,7 +1714,7 @@ def extract_photo(image: np.ndarray, reference: ReferenceCharacter, box_mm: floa
         det.update({"ink_threshold": round(m.threshold, 4), "paper_noise": round(m.noise, 4),
                     "printed_lines_removed": n_lines, "specks_removed": n_specks})
         if ink.any() and widest >= NO_INK_MM * px_mm:  # (segment.specks_only)
-            if strong_ink != STRONG_INK:
+            if faint:
                 det["faint_ink"] = True
             break
         why = "only specks in the box, no writing"
