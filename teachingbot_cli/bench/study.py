@@ -31,7 +31,7 @@ def _one_fresh(protocol: str, repeats: int) -> dict[str, Any]:
     import multiprocessing as mp
     from concurrent.futures import ProcessPoolExecutor
 
-    from teachingbot_cli.study.runner import one_blas_thread
+    from teachingbot_cli.threads import one_blas_thread
 
     one_blas_thread()  # inherited by the spawned process before it imports numpy
     runs = []
@@ -45,7 +45,8 @@ def _one_fresh(protocol: str, repeats: int) -> dict[str, Any]:
 
 def _one(protocol: str) -> dict[str, Any]:
     from teachingbot_cli.simulation import FACTORY
-    from teachingbot_cli.study.runner import one_blas_thread, plan_jobs, run_session
+    from teachingbot_cli.study.runner import plan_jobs, run_session
+    from teachingbot_cli.threads import one_blas_thread
 
     one_blas_thread()
     with tempfile.TemporaryDirectory() as tmp:

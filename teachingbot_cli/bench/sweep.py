@@ -90,8 +90,8 @@ def run(quick: bool) -> dict[str, Any]:
         import distributed  # noqa: F401
     except ImportError:
         return {"skipped": "needs the [cluster] extra (dask[distributed])"}
-    from teachingbot_cli.study.runner import one_blas_thread
     from teachingbot_cli.study.sweep import load_sweep
+    from teachingbot_cli.threads import one_blas_thread
 
     one_blas_thread()
     repeats = 1 if quick else 2

@@ -20,7 +20,7 @@ from typing import Any
 from teachingbot_cli.errors import TBError
 from teachingbot_cli.study.participants import check_slots, load_participant
 from teachingbot_cli.study.protocol import Protocol, load_protocol
-from teachingbot_cli.threads import THREAD_ENV
+from teachingbot_cli.threads import one_blas_thread
 
 
 @dataclass(frozen=True)
@@ -36,17 +36,6 @@ class SessionJob:
     capture: str | None
     factory: str  #: "module:function" building (source, hand, operator) for a participant
     lab: str | None = None  #: lab file of a real robot (pen holder, calibrated sheet)
-
-
-def one_blas_thread() -> None:
-    """One BLAS/OpenMP thread: the study's matrices are tiny, and a second thread made them
-    slower (a paper session took ~42 s instead of ~33 s on two cores). The variables reach
-    processes started from here; threadpoolctl limits the libraries already loaded."""
-    for name in THREAD_ENV:
-        os.environ[name] = "1"
-    from threadpoolctl import threadpool_limits
-
-    threadpool_limits(limits=1)
 
 
 def resolve_factory(spec: str) -> Callable[..., Any]:
