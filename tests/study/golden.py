@@ -14,10 +14,12 @@ from __future__ import annotations
 
 import csv
 import json
+import os
 import sys
 from pathlib import Path
+from unittest import mock
 
-from tests.conftest import ROOT, one_stroke_protocol
+from tests.conftest import FIXTURE_DATA, ROOT, one_stroke_protocol
 
 GOLDEN = ROOT / "tests" / "data" / "golden" / "tiny.json"
 PARTICIPANTS = ("P1-1", "P0-2")
@@ -25,17 +27,27 @@ NUMBERS = ("duration_s", "m1", "m2", "force_n", "force_true_n", "ticks")
 WORDS = ("status", "stop_reason", "usable", "counted", "guided", "method")
 
 
-def study_results(tb, work: Path) -> dict:
-    """Run the small study with ``tb`` (the tests' in-process runner) under ``work``."""
+def _tb(*args: str):
+    """``tb`` in this process (typer's runner), as a test calls it."""
+    from typer.testing import CliRunner
+
+    from teachingbot_cli.cli import app_for
+
+    return CliRunner().invoke(app_for(list(args)), list(args), catch_exceptions=False)
+
+
+def study_results(work: Path) -> dict:
+    """Run the small study under ``work`` on the tests' character data; what is kept."""
     protocol = one_stroke_protocol(work / "tiny.toml", "tiny",
                                    "Session tests: three one-stroke characters, L = 2, M = 2.")
     args = ["session", "run", "--protocol", str(protocol), "--out", str(work / "runs")]
     for p in PARTICIPANTS:
         args += ["--participant", str(ROOT / "participants" / f"{p}.toml")]
-    res = tb(*args)
-    assert res.exit_code == 0, res.stderr
-    res = tb("analyze", str(work / "runs" / "tiny"), "--out", str(work / "analysis"))
-    assert res.exit_code == 0, res.stderr
+    with mock.patch.dict(os.environ, {"TB_CHARACTER_DATA": str(FIXTURE_DATA)}):
+        res = _tb(*args)
+        assert res.exit_code == 0, res.stderr
+        res = _tb("analyze", str(work / "runs" / "tiny"), "--out", str(work / "analysis"))
+        assert res.exit_code == 0, res.stderr
     writings = {}
     with open(work / "analysis" / "writings.csv", encoding="utf-8", newline="") as f:
         for row in csv.DictReader(f):
@@ -47,22 +59,10 @@ def study_results(tb, work: Path) -> dict:
 
 
 def main() -> None:
-    import os
     import tempfile
 
-    from tests.conftest import FIXTURE_DATA
-
-    os.environ["TB_CHARACTER_DATA"] = str(FIXTURE_DATA)
-
-    def tb(*args: str):
-        from typer.testing import CliRunner
-
-        from teachingbot_cli.cli import app_for
-
-        return CliRunner().invoke(app_for(list(args)), list(args), catch_exceptions=False)
-
     with tempfile.TemporaryDirectory() as tmp:
-        got = study_results(tb, Path(tmp))
+        got = study_results(Path(tmp))
     GOLDEN.parent.mkdir(parents=True, exist_ok=True)
     GOLDEN.write_text(json.dumps(got, indent=1, ensure_ascii=False, sort_keys=True) + "\n",
                       encoding="utf-8")

@@ -42,19 +42,7 @@ def _differences(want, got, where="") -> list[str]:
 
 @pytest.fixture(scope="module")
 def fresh(tmp_path_factory):
-    from typer.testing import CliRunner
-
-    from teachingbot_cli.cli import app_for
-    from tests.conftest import FIXTURE_DATA
-
-    mp = pytest.MonkeyPatch()
-    mp.setenv("TB_CHARACTER_DATA", str(FIXTURE_DATA))
-    try:
-        def tb(*args):
-            return CliRunner().invoke(app_for(list(args)), list(args), catch_exceptions=False)
-        yield study_results(tb, tmp_path_factory.mktemp("golden"))
-    finally:
-        mp.undo()
+    return study_results(tmp_path_factory.mktemp("golden"))
 
 
 def test_the_small_study_gives_the_kept_results(fresh):
