@@ -69,7 +69,7 @@ def _on_a_running_cluster(sweep, root: Path, repeats: int) -> list[float]:
     import distributed
 
     from teachingbot_cli.study.executors import WORKER_CONFIG
-    from teachingbot_cli.study.runner import THREAD_ENV
+    from teachingbot_cli.threads import THREAD_ENV
 
     env = {k: "1" for k in THREAD_ENV}
     if os.environ.get("TB_CHARACTER_DATA"):

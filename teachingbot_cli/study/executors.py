@@ -273,7 +273,7 @@ class DaskCluster:
         s = self.scheduler
         if s == LOCAL or s.startswith(LOCAL + ":"):
             n = int(s.partition(":")[2] or 0) or max(1, min(2, os.cpu_count() or 1))
-            from teachingbot_cli.study.runner import THREAD_ENV
+            from teachingbot_cli.threads import THREAD_ENV
 
             env = {k: "1" for k in THREAD_ENV}
             if os.environ.get("TB_CHARACTER_DATA"):
