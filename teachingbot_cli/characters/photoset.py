@@ -798,7 +798,8 @@ def score(case: Synthetic, writing, size: int = 128, tolerance: float = 0.03) ->
     out.update({"refused": None, "status": writing.status, "frame": writing.frame,
                 "extra_reported": bool(writing.issues) and not writing.no_ink
                 and any("belong to no stroke" in i for i in writing.issues),
-                "turned_deg": writing.detection.get("turned_deg"), "issues": list(writing.issues)})
+                "turned_deg": writing.detection.get("turned_deg"), "issues": list(writing.issues),
+                "label_read": bool(writing.detection.get("label"))})
     strokes = []
     for k in drawn:
         st = writing.statuses[k]
@@ -865,4 +866,7 @@ def summarise(scores: list[dict]) -> dict:
                 "extra_reported": f"{sum(bool(s.get('extra_reported')) for s in extra)}/{len(extra)}",
                 "false_extra": f"{sum(bool(s.get('extra_reported')) for s in normal)}/{len(normal)}",
             }
+            if mk:  # the sheet's QR label read (every kind of writing)
+                table[f"{fam}/markers"]["labels_read"] = \
+                    f"{sum(bool(s.get('label_read')) for s in rows)}/{len(rows)}"
     return table

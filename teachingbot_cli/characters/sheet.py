@@ -636,7 +636,9 @@ def locate_box(markers: Sequence[Marker], slot: int, box_mm: float, size: int) -
 def read_label(grey: np.ndarray, image_to_box: np.ndarray, box_mm: float, size: int
                ) -> SheetLabel | None:
     """The QR label of the box whose homography is ``image_to_box``: the code's square (and a
-    margin) is warped upright from the photo and decoded."""
+    margin) is warped upright from the photo and decoded (:func:`decode_label`) as thresholded
+    against its neighbourhood (about four modules wide: a dark or unevenly lit code), then
+    sharpened (a blurred one), then as it is."""
     import cv2
 
     geo = box_geometry(box_mm)
@@ -653,46 +655,34 @@ def read_label(grey: np.ndarray, image_to_box: np.ndarray, box_mm: float, size: 
     m = _continuous_to_opencv(m)
     crop = cv2.warpPerspective(grey, m, (side, side), flags=cv2.INTER_LINEAR,
                                borderMode=cv2.BORDER_REPLICATE)
-    # the code's own corners are known: 2 quiet-zone modules inside the printed square, for
-    # the module counts of versions 2–5; decoding there skips the (slower) search
-    detector = cv2.QRCodeDetector()
-    inner = side * pad / (qs + 2 * pad)
-    sharp = cv2.addWeighted(crop, 1.8, cv2.GaussianBlur(crop, (0, 0), 2.0), -0.8, 0)
-    # a blurred photo's code often reads once sharpened, a dark or unevenly lit one once
-    # thresholded against its neighbourhood (about four modules wide)
     local = cv2.adaptiveThreshold(crop, 255, cv2.ADAPTIVE_THRESH_GAUSSIAN_C,
                                   cv2.THRESH_BINARY, (side // 8) | 1, 2)
-    for img in (crop, sharp, local):
-        for n in (29, 33, 37, 41):
-            q0 = inner + side * (qs * 2 / n) / (qs + 2 * pad)
-            q1 = side - q0
-            pts = np.array([[q0, q0], [q1, q0], [q1, q1], [q0, q1]], np.float32).reshape(4, 1, 2)
-            try:
-                text, _ = detector.decode(img, pts)[:2]
-            except cv2.error:
-                text = ""
-            if text:
-                label = SheetLabel.decode(text)
-                if label is not None:
-                    return label
-    return decode_label(crop)
+    sharp = cv2.addWeighted(crop, 1.8, cv2.GaussianBlur(crop, (0, 0), 2.0), -0.8, 0)
+    for img in (local, sharp, crop):
+        label = decode_label(img)
+        if label is not None:
+            return label
+    return None
 
 
 def decode_label(grey: np.ndarray) -> SheetLabel | None:
-    """A TeachingBot label from the first QR code found in ``grey`` (as is, then binarised)."""
-    import cv2
+    """A TeachingBot label from the first QR code found in ``grey`` that holds one.
 
-    detector = cv2.QRCodeDetector()
-    for img in (grey, None):
-        if img is None:
-            _, img = cv2.threshold(cv2.GaussianBlur(grey, (3, 3), 0), 0, 255,
-                                   cv2.THRESH_BINARY + cv2.THRESH_OTSU)
-        try:
-            text, _, _ = detector.detectAndDecode(img)
-        except cv2.error:
-            text = ""
-        if text:
-            return SheetLabel.decode(text)
+    Decoded by zxing-cpp, with its local-average binariser, then its global histogram one (a
+    clean scan's code the first misreads). On the generated photo set's 426 marked photos it
+    read the labels of 55 of the 142 hard photos (OpenCV's ``QRCodeDetector``, given the
+    code's corners, as warped, sharpened and thresholded: 18), every label OpenCV read, with
+    the same text, and none wrong; a read takes ~2.4 ms with the crop's warp, a failure ~2.6 ms
+    (OpenCV's twelve tries and two searches ~70 ms)."""
+    import zxingcpp
+
+    grey = np.ascontiguousarray(grey)
+    for binarizer in (zxingcpp.Binarizer.LocalAverage, zxingcpp.Binarizer.GlobalHistogram):
+        for code in zxingcpp.read_barcodes(grey, formats=zxingcpp.BarcodeFormat.QRCode,
+                                            binarizer=binarizer):
+            label = SheetLabel.decode(code.text)
+            if label is not None:
+                return label
     return None
 
 

@@ -241,3 +241,42 @@ def test_a_shared_pyramid_gives_what_each_search_makes_alone():
                         [(m.id, m.corners.tolist()) for m in alone]
     assert [m.id for m in sheet.detect_markers(desk, 200.0, sheet.Pyramid(desk))] == [0, 1, 2, 3]
     assert sheet.detect_markers(blank, 200.0, sheet.Pyramid(blank)) == []
+
+
+@pytest.mark.parametrize("char, seed", [("口", 0), ("王", 0), ("口", 3), ("田", 3)])
+def test_a_hard_photos_label_reads_where_opencvs_reader_did_not(char, seed):
+    """Generated hard photos of the printed sheet (tilt, blur, dim uneven light, JPEG) whose
+    label OpenCV's QR reader could not read, even given the code's corners: it reads, and it is
+    the writing's own (the photo set's truth)."""
+    from teachingbot_cli.characters import photo, photoset
+    from teachingbot_cli.characters.source import open_source
+
+    case = photoset.make_case(photoset.CaseSpec("hard", True, char, "normal", seed),
+                              open_source().get(char))
+    labels = photo.read_labels(case.image, 200.0)
+    assert [lab.key for lab in labels] == [case.params["key"]]
+
+
+def test_a_code_that_is_no_label_or_is_painted_out_reads_as_none():
+    """A page whose label square holds a foreign QR code (a web address) or nothing: no label,
+    whichever reading of the square is tried."""
+    lab = sheet.SheetLabel("P0-1", "口/pretest/1", 200.0, 0)
+    page = sheet.SheetPage(sheet.sheet_layout("a4", 200.0), (lab,))
+    px = 3.0
+    img = cv2.cvtColor(sheet.render_page(page, px), cv2.COLOR_BGR2GRAY)
+    fix = sheet.locate_box(sheet.detect_markers(img), 0, 200.0, 128)
+    assert sheet.read_label(img, fix.homography, 200.0, 128) == lab
+    ox, oy = page.layout.origins[0]
+    qx, qy, qs = page.layout.geometry.qr
+    x0, y0 = int(round((ox + qx) * px)), int(round((oy + qy) * px))
+    side = int(round(qs * px))
+    foreign = sheet.qr_modules("https://example.org/a/b")
+    cells = cv2.resize((~foreign).astype(np.uint8) * 255, (side, side),
+                       interpolation=cv2.INTER_NEAREST)
+    other = img.copy()
+    other[y0:y0 + side, x0:x0 + side] = cells
+    assert sheet.decode_label(cells) is None
+    assert sheet.read_label(other, fix.homography, 200.0, 128) is None
+    blank = img.copy()
+    blank[y0:y0 + side, x0:x0 + side] = 255
+    assert sheet.read_label(blank, fix.homography, 200.0, 128) is None
