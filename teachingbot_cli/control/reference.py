@@ -36,6 +36,7 @@ import numpy as np
 from teachingbot_cli.characters.types import PenPath, Waypoints
 from teachingbot_cli.errors import DataError
 from teachingbot_cli.filters import gaussian_1d
+from teachingbot_cli.splines import CubicSpline
 
 if TYPE_CHECKING:
     from teachingbot_cli.control.config import ImpedanceConfig, TrajectoryConfig
@@ -261,8 +262,6 @@ class _Path:
     __slots__ = ("keep", "u", "length", "spline", "warp", "grid")
 
     def __init__(self, points: np.ndarray, corner_length_m: float, smoothing_m: float):
-        from scipy.interpolate import CubicSpline
-
         chord = np.linalg.norm(np.diff(points, axis=0), axis=1)
         moved = chord > _TINY_M  # a repeated waypoint adds nothing to the path
         self.keep = np.concatenate(([True], moved))
@@ -270,7 +269,7 @@ class _Path:
         self.length = float(cum[-1])
         self.u = cum / self.length if self.length > 0 else np.zeros(1)
         kept = points[self.keep]
-        self.spline = CubicSpline(self.u, kept, axis=0) if len(self.u) > 1 else None
+        self.spline = CubicSpline(self.u, kept) if len(self.u) > 1 else None
         self.warp = None
         if self.spline is not None and len(self.u) > 2 and corner_length_m > 0:
             self.warp = corner_warp(self.spline, corner_length_m, smoothing_m, len(self.u))
@@ -468,8 +467,6 @@ def corner_warp(spline, corner_length_m: float, smoothing_m: float, n_waypoints:
     through a dense table, so x_d stays C² in time; a table that is not strictly monotone
     (never seen) falls back to no warp.
     """
-    from scipy.interpolate import CubicSpline
-
     m = max(400, 20 * n_waypoints)
     ug = np.linspace(0.0, 1.0, m + 1)
     d1, d2 = spline(ug, 1), spline(ug, 2)

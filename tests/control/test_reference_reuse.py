@@ -91,3 +91,24 @@ def test_sampling_after_the_peaks_is_sampling_alone(corner):
     for g, e in zip(again, alone[0], strict=True):
         assert g.tobytes() == e.tobytes()
     assert st.peaks(np.arange(n + 1) / n, T) == peaks
+
+
+def test_building_a_stroke_imports_no_scipy_interpolate():
+    """The strokes and their corner warps are ``teachingbot_cli.splines``' cubic splines: a
+    session pays nothing for importing ``scipy.interpolate`` (which pulls in
+    ``scipy.optimize``, ``scipy.sparse`` and ``scipy.spatial``)."""
+    import subprocess
+    import sys
+
+    code = ("import sys, numpy as np\n"
+            "from teachingbot_cli.control import reference\n"
+            "p = np.array([[0.0, 0.0], [0.01, 0.002], [0.02, 0.0], [0.02, -0.01], [0.03, -0.02]])\n"
+            "path = reference._Path(p, 0.01, 0.002)\n"
+            "assert path.spline is not None and path.warp is not None\n"
+            "g = path.on(np.linspace(0.0, 1.0, 50))\n"
+            "assert np.all(np.isfinite(g.p3))\n"
+            "print(sorted(m for m in ('scipy.interpolate', 'scipy.optimize') if m in sys.modules))\n")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                         timeout=120)
+    assert out.returncode == 0, out.stderr
+    assert out.stdout.split() == ["[]"]
