@@ -61,9 +61,19 @@ def build_scene(scene: SceneConfig, robot: RobotConfig):
         spec.body(name).gravcomp = 1.0 if robot.gravity_compensated else 0.0
     condim = 1 if scene.contact == "frictionless_drag" else 3
     solref = [scene.contact_timeconst_s, scene.contact_dampratio]
+    friction = [scene.paper_friction, 0.005, 0.0001]  # sliding, torsional, rolling
     for name in ("pen_tip", "paper"):
         g = spec.geom(name)
         g.condim = condim
-        g.friction = [scene.paper_friction, 0.005, 0.0001]
+        g.friction = friction
         g.solref = solref
+    # The contact is the explicit pair (the scene file says why): given what MuJoCo's mixing of
+    # the two geoms' equal values gives — the same contact, bit for bit, as the geoms' own
+    pair = spec.pair("pen_on_paper")
+    tip = spec.geom("pen_tip")
+    pair.condim = condim
+    pair.friction = [friction[0], friction[0], friction[1], friction[2], friction[2]]
+    pair.solref = solref
+    pair.solimp = list(tip.solimp)
+    pair.margin, pair.gap = tip.margin, tip.gap
     return spec.compile()

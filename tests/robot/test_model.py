@@ -115,3 +115,48 @@ def test_unreachable_pose_is_a_one_line_error(paper_protocol):
         arm.inverse_kinematics([2.0, 0.0, 0.0], np.eye(3), np.asarray(
             paper_protocol.robot.posture_rad), fr3_limits(), iters=50)
     assert "\n" not in str(e.value)
+
+
+@pytest.mark.parametrize("contact", ["frictionless_drag", "coulomb"])
+def test_the_explicit_pen_on_paper_pair_is_the_geoms_own_contact_bit_for_bit(paper_protocol,
+                                                                              contact):
+    """The scene's one contact is the explicit pair ``pen_on_paper`` (MuJoCo skips its broad
+    phase); stepped side by side with the same scene whose pen tip and paper find each other
+    by their collision bits instead, the pen pressed, dragged, lifted and landed, every state,
+    contact and touch reading is the same."""
+    from unittest import mock
+
+    import mujoco
+
+    from teachingbot_cli.robot.mujoco_sim import MujocoRobot
+
+    scene = paper_protocol.scene.model_copy(update={"contact": contact})
+    compile_ = mujoco.MjSpec.compile
+
+    def by_collision_bits(spec):
+        spec.delete(spec.pair("pen_on_paper"))
+        spec.geom("paper").conaffinity = 1
+        return compile_(spec)
+
+    paired = build_scene(scene, paper_protocol.robot)
+    with mock.patch.object(mujoco.MjSpec, "compile", by_collision_bits):
+        own = build_scene(scene, paper_protocol.robot)
+    assert (paired.npair, own.npair) == (1, 0)
+    robot = MujocoRobot(scene, paper_protocol.robot)
+    robot.reset_to_tip([0.0, 0.0, -0.0002])
+    jt = robot.read().jacobian[:3].T.copy()
+    runs = []
+    for m in (paired, own):
+        d = mujoco.MjData(m)
+        d.qpos[:] = robot.data.qpos
+        mujoco.mj_forward(m, d)
+        rows = []
+        for k in range(3000):
+            d.ctrl[:] = jt @ [3.0 * np.sin(k / 300), 2.0 * np.cos(k / 500),
+                              -2.4 + 2.5 * np.sin(k / 700)]
+            mujoco.mj_step(m, d)
+            rows.append(np.r_[d.qpos, d.qvel, d.qacc, d.sensordata, d.ncon, d.qfrc_constraint])
+        runs.append(np.array(rows))
+    in_contact = runs[0][:, 21] > 0
+    assert 0.02 < in_contact.mean() < 0.98  # both touching and lifted
+    assert np.array_equal(runs[0], runs[1])
