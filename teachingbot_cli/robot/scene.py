@@ -76,4 +76,23 @@ def build_scene(scene: SceneConfig, robot: RobotConfig):
     pair.solref = solref
     pair.solimp = list(tip.solimp)
     pair.margin, pair.gap = tip.margin, tip.gap
+    _drop_what_only_shows(spec)
     return spec.compile()
+
+
+def _drop_what_only_shows(spec) -> None:
+    """Leave out of the compiled model what only a viewer shows: the light, and each geom that
+    collides with nothing (no collision bits; the contact is the pair) on a body whose inertia
+    is given, not made from its geoms. MuJoCo places every geom and light at every step
+    (~4 % of a step here); without these, every mass, inertia and state is the same bit for bit
+    (tests/robot/test_model.py). The geoms of bodies that get their inertia from them (the
+    arm's base, the paper's table) stay: their mass moves the arm's centre-of-mass frame. The
+    scene file keeps everything for a viewer."""
+    for body in spec.bodies:
+        if not body.explicitinertial:
+            continue
+        for g in list(body.geoms):
+            if g.contype == 0 and g.conaffinity == 0:
+                spec.delete(g)
+    for light in list(spec.lights):
+        spec.delete(light)

@@ -118,16 +118,17 @@ def test_unreachable_pose_is_a_one_line_error(paper_protocol):
 
 
 @pytest.mark.parametrize("contact", ["frictionless_drag", "coulomb"])
-def test_the_explicit_pen_on_paper_pair_is_the_geoms_own_contact_bit_for_bit(paper_protocol,
-                                                                              contact):
-    """The scene's one contact is the explicit pair ``pen_on_paper`` (MuJoCo skips its broad
-    phase); stepped side by side with the same scene whose pen tip and paper find each other
-    by their collision bits instead, the pen pressed, dragged, lifted and landed, every state,
-    contact and touch reading is the same."""
+def test_the_simulated_model_is_the_scene_files_own_bit_for_bit(paper_protocol, contact):
+    """The compiled scene has its one contact as the explicit pair ``pen_on_paper`` (MuJoCo
+    skips its broad phase) and leaves out what only a viewer shows (visual geoms of bodies with
+    their own inertia, the light). Stepped side by side with the scene as the file has it —
+    every geom, the pen tip and paper finding each other by their collision bits — the pen
+    pressed, dragged, lifted and landed, every state, contact and touch reading is the same."""
     from unittest import mock
 
     import mujoco
 
+    from teachingbot_cli.robot import scene as scene_module
     from teachingbot_cli.robot.mujoco_sim import MujocoRobot
 
     scene = paper_protocol.scene.model_copy(update={"contact": contact})
@@ -138,15 +139,19 @@ def test_the_explicit_pen_on_paper_pair_is_the_geoms_own_contact_bit_for_bit(pap
         spec.geom("paper").conaffinity = 1
         return compile_(spec)
 
-    paired = build_scene(scene, paper_protocol.robot)
-    with mock.patch.object(mujoco.MjSpec, "compile", by_collision_bits):
+    simulated = build_scene(scene, paper_protocol.robot)
+    with mock.patch.object(mujoco.MjSpec, "compile", by_collision_bits), \
+            mock.patch.object(scene_module, "_drop_what_only_shows", lambda spec: None):
         own = build_scene(scene, paper_protocol.robot)
-    assert (paired.npair, own.npair) == (1, 0)
+    assert (simulated.npair, own.npair) == (1, 0)
+    assert (simulated.ngeom, simulated.nlight) == (4, 0) and own.ngeom == 13 and own.nlight == 1
+    for name in ("body_mass", "body_inertia", "body_ipos", "body_iquat", "dof_invweight0"):
+        assert np.array_equal(getattr(simulated, name), getattr(own, name)), name
     robot = MujocoRobot(scene, paper_protocol.robot)
     robot.reset_to_tip([0.0, 0.0, -0.0002])
     jt = robot.read().jacobian[:3].T.copy()
     runs = []
-    for m in (paired, own):
+    for m in (simulated, own):
         d = mujoco.MjData(m)
         d.qpos[:] = robot.data.qpos
         mujoco.mj_forward(m, d)
@@ -155,7 +160,8 @@ def test_the_explicit_pen_on_paper_pair_is_the_geoms_own_contact_bit_for_bit(pap
             d.ctrl[:] = jt @ [3.0 * np.sin(k / 300), 2.0 * np.cos(k / 500),
                               -2.4 + 2.5 * np.sin(k / 700)]
             mujoco.mj_step(m, d)
-            rows.append(np.r_[d.qpos, d.qvel, d.qacc, d.sensordata, d.ncon, d.qfrc_constraint])
+            rows.append(np.r_[d.qpos, d.qvel, d.qacc, d.sensordata, d.ncon, d.qfrc_constraint,
+                              d.site_xpos.ravel()])
         runs.append(np.array(rows))
     in_contact = runs[0][:, 21] > 0
     assert 0.02 < in_contact.mean() < 0.98  # both touching and lifted
