@@ -107,3 +107,16 @@ def fail_mkdir_under(monkeypatch, folder: Path, code: int) -> None:
         return real_mkdir(path, *args, **kwargs)
 
     monkeypatch.setattr(os, "mkdir", mkdir)
+
+
+def imported_in_a_fresh_process(code: str, modules: tuple[str, ...]) -> list[bool]:
+    """Run ``code`` in a fresh interpreter and say which of ``modules`` it left imported (what
+    an entry point pays for, which this process, with the suite's imports, cannot show)."""
+    import subprocess
+    import sys
+
+    probe = f"{code}\nimport sys\nprint(*[m in sys.modules for m in {modules!r}])\n"
+    out = subprocess.run([sys.executable, "-c", probe], capture_output=True, text=True,
+                         timeout=120)
+    assert out.returncode == 0, out.stderr
+    return [w == "True" for w in out.stdout.split()]

@@ -30,6 +30,7 @@ from scipy.spatial import cKDTree
 from teachingbot_cli.characters import register
 from teachingbot_cli.characters.distort import Distortion
 from teachingbot_cli.characters.segment import extract_writing
+from tests.conftest import imported_in_a_fresh_process
 
 TIE_PX = 0.05
 ROUNDING_PX = 1e-9
@@ -254,20 +255,13 @@ def test_a_fit_that_breaks_down_gives_a_map_flagged_as_not_registered(path):
 def test_the_numpy_path_does_not_load_numba():
     """``tb characters extract`` of one photo must not pay for importing numba: register loads
     its compiled loops only where numba is loaded already."""
-    import subprocess
-    import sys
-
-    code = ("import sys, numpy as np\n"
+    code = ("import numpy as np\n"
             "from teachingbot_cli.characters import register\n"
             "p = np.array([[1.0, 1.0], [5.0, 2.0], [9.0, 7.0], [3.0, 8.0]])\n"
             "r = register.icp(p, p + 0.5, register.box_map((0, 0, 9, 9), (0, 0, 9, 9)))\n"
             "register.shift_stroke(p, p + 0.5, 2.0)\n"
-            "assert not r.implausible\n"
-            "print('numba' in sys.modules, 'scipy.spatial' in sys.modules)\n")
-    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
-                         timeout=120)
-    assert out.returncode == 0, out.stderr
-    assert out.stdout.split() == ["False", "False"]
+            "assert not r.implausible\n")
+    assert imported_in_a_fresh_process(code, ("numba", "scipy.spatial")) == [False, False]
 
 
 def test_nearest_pairs_with_reused_work_arrays_are_those_of_fresh_ones():

@@ -13,6 +13,7 @@ import pytest
 from teachingbot_cli.characters.types import Waypoints
 from teachingbot_cli.control import reference as ref
 from teachingbot_cli.control.impedance import StrokeGains
+from tests.conftest import imported_in_a_fresh_process
 from tests.control.test_reference import two_strokes, varying_gains
 
 FIELDS = ("x", "v", "a", "stiffness", "damping", "stroke", "phase")
@@ -97,18 +98,12 @@ def test_building_a_stroke_imports_no_scipy_interpolate():
     """The strokes and their corner warps are ``teachingbot_cli.splines``' cubic splines: a
     session pays nothing for importing ``scipy.interpolate`` (which pulls in
     ``scipy.optimize``, ``scipy.sparse`` and ``scipy.spatial``)."""
-    import subprocess
-    import sys
-
-    code = ("import sys, numpy as np\n"
+    code = ("import numpy as np\n"
             "from teachingbot_cli.control import reference\n"
             "p = np.array([[0.0, 0.0], [0.01, 0.002], [0.02, 0.0], [0.02, -0.01], [0.03, -0.02]])\n"
             "path = reference._Path(p, 0.01, 0.002)\n"
             "assert path.spline is not None and path.warp is not None\n"
             "g = path.on(np.linspace(0.0, 1.0, 50))\n"
-            "assert np.all(np.isfinite(g.p3))\n"
-            "print(sorted(m for m in ('scipy.interpolate', 'scipy.optimize') if m in sys.modules))\n")
-    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
-                         timeout=120)
-    assert out.returncode == 0, out.stderr
-    assert out.stdout.split() == ["[]"]
+            "assert np.all(np.isfinite(g.p3))\n")
+    assert imported_in_a_fresh_process(code, ("scipy.interpolate", "scipy.optimize")) == [
+        False, False]
