@@ -38,14 +38,14 @@ def _paired_tolerances(test: dict) -> dict[str, float]:
     return out
 
 
-def _differences(want, got, where="", abs_tol: dict | None = None) -> list[str]:
+def _differences(want, got, where="", atol: float = ABS) -> list[str]:
     if isinstance(want, dict) and isinstance(got, dict):
         out = [f"{where}/{k}: missing" for k in want.keys() - got.keys()]
         out += [f"{where}/{k}: not expected" for k in got.keys() - want.keys()]
         tol = _paired_tolerances(want) if {"mean_a", "mean_b", "mean_diff"} <= want.keys() \
             and all(isinstance(want[k], float) for k in ("mean_a", "mean_b")) else {}
         for k in want.keys() & got.keys():
-            out += _differences(want[k], got[k], f"{where}/{k}", {"": tol[k]} if k in tol else None)
+            out += _differences(want[k], got[k], f"{where}/{k}", max(ABS, tol.get(k, 0.0)))
         return out
     if isinstance(want, list) and isinstance(got, list):
         if len(want) != len(got):
@@ -55,7 +55,6 @@ def _differences(want, got, where="", abs_tol: dict | None = None) -> list[str]:
     if isinstance(want, float) and isinstance(got, (int, float)) and not isinstance(got, bool):
         if math.isnan(want) and math.isnan(got):
             return []
-        atol = max(ABS, (abs_tol or {}).get("", 0.0))
         return [] if math.isclose(want, got, rel_tol=REL, abs_tol=atol) else \
             [f"{where}: {got!r}, expected {want!r}"]
     return [] if want == got and type(want) is type(got) else [f"{where}: {got!r}, expected {want!r}"]
