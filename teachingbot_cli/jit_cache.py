@@ -9,9 +9,11 @@ makes any edit start a fresh build. A ``NUMBA_CACHE_DIR`` set by the user is lef
 
 from __future__ import annotations
 
+import contextlib
 import hashlib
 import os
 import sys
+from collections.abc import Iterator
 from pathlib import Path
 
 from teachingbot_cli.paths import cache_dir
@@ -44,6 +46,22 @@ def configure() -> None:
         config.CACHE_DIR = folder
 
 
+_NUMPY_ONLY = [False]
+
+
+@contextlib.contextmanager
+def numpy_only() -> Iterator[None]:
+    """Within it the optional kernels are not used even where numba is loaded: the character
+    code runs its plain numpy functions, as a process without numba (``tb characters
+    extract``) does — for measuring and comparing the two paths in one process."""
+    before = _NUMPY_ONLY[0]
+    _NUMPY_ONLY[0] = True
+    try:
+        yield
+    finally:
+        _NUMPY_ONLY[0] = before
+
+
 def numba_loaded() -> bool:
     """Whether numba is imported already and compiling (not ``NUMBA_DISABLE_JIT``). The
     character code's optional kernels are used only then: the study's process loads numba for
@@ -56,8 +74,8 @@ def numba_loaded() -> bool:
 def optional_kernels(module: str):  # noqa: ANN201 - a module
     """The kernel module ``module`` (imported, so compiled or loaded from the cache) where
     numba is loaded already (:func:`numba_loaded`), else None: the caller runs its plain
-    numpy functions."""
-    if not numba_loaded():
+    numpy functions (also inside :func:`numpy_only`)."""
+    if _NUMPY_ONLY[0] or not numba_loaded():
         return None
     import importlib
 

@@ -166,6 +166,28 @@ def test_a_small_sample_of_the_generated_set(char_source, refs):
     assert sum(passed) / len(passed) >= 0.9
 
 
+def test_a_session_reads_a_photo_as_a_single_call_does(char_source, refs):
+    """A session's process has numba loaded, so the registration and the stroke search run
+    their compiled loops; ``tb characters extract`` runs numpy's. The same photo must give the
+    same statuses, frame and issues, and waypoints equal to float rounding."""
+    import numba
+
+    from teachingbot_cli.jit_cache import numpy_only
+
+    if numba.config.DISABLE_JIT:
+        pytest.skip("numba's JIT is disabled (NUMBA_DISABLE_JIT): no compiled loops to compare")
+    for fam, markers, char in (("hard", False, "木"), ("photo", True, "田"), ("scan", False, "人")):
+        case = _case(char_source, fam, markers, char, seed=5)
+        compiled = _extract(refs, case)
+        with numpy_only():
+            plain = _extract(refs, case)
+        assert compiled.status == plain.status and compiled.frame == plain.frame, fam
+        assert compiled.issues == plain.issues, fam
+        assert [s.status for s in compiled.statuses] == [s.status for s in plain.statuses], fam
+        for a, b in zip(compiled.waypoints, plain.waypoints, strict=True):
+            np.testing.assert_allclose(a, b, rtol=0, atol=1e-6)
+
+
 def _working_scale(grey):
     from teachingbot_cli.characters import sheet
 

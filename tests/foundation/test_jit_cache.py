@@ -42,3 +42,26 @@ def test_every_file_with_a_compiled_kernel_is_in_the_digest():
                     for p in jit_cache.PACKAGE_DIR.rglob("*.py")
                     if "@njit" in p.read_text(encoding="utf-8")}
     assert with_kernels <= set(jit_cache.KERNEL_SOURCES)
+
+
+def test_numpy_only_turns_the_optional_kernels_off_and_back_on():
+    import numba
+
+    if numba.config.DISABLE_JIT:
+        import pytest
+
+        pytest.skip("numba's JIT is disabled (NUMBA_DISABLE_JIT): no kernels to turn off")
+    name = "teachingbot_cli.characters.icp_kernel"
+    assert jit_cache.optional_kernels(name) is not None  # numba is loaded in the suite
+    with jit_cache.numpy_only():
+        assert jit_cache.optional_kernels(name) is None
+        with jit_cache.numpy_only():
+            assert jit_cache.optional_kernels(name) is None
+        assert jit_cache.optional_kernels(name) is None  # the outer one still holds
+    assert jit_cache.optional_kernels(name) is not None
+    try:
+        with jit_cache.numpy_only():
+            raise RuntimeError
+    except RuntimeError:
+        pass
+    assert jit_cache.optional_kernels(name) is not None
