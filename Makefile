@@ -34,9 +34,12 @@ run: setup data
 	$(BIN)/tb analyze $(RUNS)/quick --out $(RUNS)/quick-analysis
 	@echo "sessions: $(RUNS)/quick/<participant>/   analysis: $(RUNS)/quick-analysis/report.html"
 
-## test: the test suite (slow checks excluded; `make test-slow` runs them)
+## test: the test suite (slow checks excluded; `make test-slow` runs them), in $(JOBS) worker
+## processes (tests sharing a study or a session stay on one: tests/conftest.py); then, alone,
+## the checks against franka-sim, which keeps real time
 test: setup data
-	$(BIN)/python -m pytest -q -m "not slow"
+	$(BIN)/python -m pytest -q -m "not slow and not realtime" -n $(JOBS) --dist loadgroup
+	$(BIN)/python -m pytest -q -m "not slow and realtime"
 
 test-slow: setup data
 	$(BIN)/python -m pytest -q -m slow

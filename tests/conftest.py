@@ -14,6 +14,50 @@ ROOT = Path(__file__).resolve().parents[1]
 FIXTURE_DATA = ROOT / "tests" / "data" / "hanzi-writer-data-2.0.1"
 
 
+SHARED_SESSION_FIXTURES = ("tiny_study", "tiny_results", "live_run")
+"""The session-scoped fixtures of the folders' conftests that take seconds to make (a simulated
+study, a live session); the others there (protocol files, participant folders) are cheap to
+make once per worker."""
+
+
+def shared_fixtures(item: pytest.Item) -> list[str]:
+    """The fixtures ``item`` shares with other tests and that are worth making once: those of
+    module, class or package scope, and the ``SHARED_SESSION_FIXTURES``; each named by where it
+    is defined."""
+    out = []
+    for name, defs in item._fixtureinfo.name2fixturedefs.items():
+        fixture = defs[-1]
+        if fixture.scope in ("module", "class", "package") or (
+                fixture.scope == "session" and name in SHARED_SESSION_FIXTURES):
+            out.append(f"{fixture.baseid}::{name}")
+    return out
+
+
+def pytest_collection_modifyitems(config, items):
+    """``make test`` runs the suite in two worker processes (pytest-xdist, ``--dist
+    loadgroup``). Tests that share a fixture wider than a test — a study, a sweep or a live
+    session made once for several tests — are put in one group, which runs on one worker, so
+    that it is made once, not once per worker; every other test goes to whichever worker is
+    free. Only in an xdist worker of ``--dist loadgroup``."""
+    if not getattr(config.option, "loadgroup", False):
+        return
+    parent: dict[str, str] = {}
+
+    def root(key: str) -> str:
+        while parent.setdefault(key, key) != key:
+            key = parent[key]
+        return key
+
+    uses = {item.nodeid: shared_fixtures(item) for item in items}
+    for keys in uses.values():
+        for other in keys[1:]:  # fixtures used by one test belong together
+            a, b = root(keys[0]), root(other)
+            parent[max(a, b)] = min(a, b)
+    for item in items:
+        if uses[item.nodeid]:
+            item.add_marker(pytest.mark.xdist_group(root(uses[item.nodeid][0])))
+
+
 def one_stroke_protocol(path: Path, name: str, description: str, study: str = "") -> Path:
     """Write to ``path`` a protocol extending ``quick.toml`` with the three one-stroke
     characters (一 乙 丨); ``study`` holds the lines of its ``[study]`` table, if any."""

@@ -18,6 +18,10 @@ from tests.fr3.conftest import TINY, torque_steps
 
 STEP_NM = 0.9 + 1e-9
 
+# franka-sim keeps real time (a command late by 20 ticks is a reflex): `make test` runs these
+# alone, after the rest of the suite, not beside another worker
+pytestmark = pytest.mark.realtime
+
 
 @pytest.fixture
 def arm(lab_file, tiny_protocol):

@@ -9,6 +9,10 @@ import socket
 
 import pytest
 
+# franka-sim keeps real time (a command late by 20 ticks is a reflex): `make test` runs these
+# alone, after the rest of the suite, not beside another worker
+pytestmark = pytest.mark.realtime
+
 
 def test_an_address_taken_meanwhile_is_given_up_for_the_next_free_one():
     from teachingbot_cli.robot.franka_simulator import PORT, SimServer, SimUnavailable
