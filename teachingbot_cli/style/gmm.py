@@ -31,7 +31,6 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-from scipy.special import logsumexp
 
 from teachingbot_cli.errors import DataError, TBError
 from teachingbot_cli.style.checks import phase_array, writings_array
@@ -62,6 +61,31 @@ class GMR:
         return self.component_covs.shape[0]
 
 
+def logsumexp_rows(a: np.ndarray) -> np.ndarray:
+    """``scipy.special.logsumexp(a, axis=1, keepdims=True)`` of a real (n, k) array, bit for
+    bit: the same operations in the same order as SciPy's (the largest entry of a row taken
+    out of the sum and counted, log1p of the rest's share; where that is not finite, the
+    direct log of the sum of exponentials), without importing ``scipy.special`` — whose
+    array-API layer costs a session ~0.1 s of CPU for this one call site
+    (tests/style/test_gmm_logsumexp.py compares the two)."""
+    a = np.asarray(a, dtype=float)
+    with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
+        out_inf = np.log(np.sum(np.exp(a), axis=1, keepdims=True))
+    with np.errstate(divide="ignore", invalid="ignore"):
+        a_max = np.max(a, axis=1, keepdims=True)
+        i_max = a == a_max
+        rest = a.copy()
+        rest[i_max] = -np.inf
+        m = np.sum(i_max.astype(a.dtype), axis=1, keepdims=True, dtype=a.dtype)
+        s = np.sum(np.exp(rest - a_max), axis=1, keepdims=True, dtype=a.dtype)
+        s = np.where(s == 0, s, s / m)
+        sgn = np.sign(s + 1) * np.sign(m)
+        s = np.where(s < -1, -s - 2, s)
+        out = np.log1p(s) + np.log(np.abs(m)) + a_max
+        out[sgn < 0] = np.nan
+    return np.where(np.isfinite(out), out, out_inf)
+
+
 def gmr(weights: np.ndarray, means: np.ndarray, covariances: np.ndarray, t: np.ndarray) -> GMR:
     """Condition a mixture over [t, x, y] on t (input first); vectorised over t and z.
 
@@ -78,7 +102,7 @@ def gmr(weights: np.ndarray, means: np.ndarray, covariances: np.ndarray, t: np.n
     # log h_z N(t; μ_z^t, Σ_z^tt), normalised over z in log space (far tails stay finite)
     dt = t[:, None] - mu_t[None, :]
     log_p = np.log(w)[None, :] - 0.5 * (np.log(2 * np.pi * var_t)[None, :] + dt**2 / var_t)
-    resp = np.exp(log_p - logsumexp(log_p, axis=1, keepdims=True))
+    resp = np.exp(log_p - logsumexp_rows(log_p))
     gain = cov[:, 1:, 0] / var_t[:, None]  # Σ_z^ot (Σ_z^tt)⁻¹, (Z, d)
     comp_means = mu[None, :, 1:] + gain[None, :, :] * dt[:, :, None]  # (n, Z, d)
     comp_covs = cov[:, 1:, 1:] - gain[:, :, None] * cov[:, None, 0, 1:]  # (Z, d, d)
