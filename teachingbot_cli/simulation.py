@@ -48,9 +48,11 @@ def robot_factory(protocol, robot: str | None = "sim", lab: str | None = None,
     pylibfranka, which needs the ``lab`` file: pen holder, tip, collision thresholds and the
     calibrated sheet); without ``robot`` the lab file's ``[robot] connection`` is used, and
     without either the simulation. Everything is checked here, before anything connects."""
-    from teachingbot_cli.robot.lab import load_lab
+    lab_cfg = None
+    if lab:  # the lab file's models are built on import: a simulated session needs none
+        from teachingbot_cli.robot.lab import load_lab
 
-    lab_cfg = load_lab(lab) if lab else None
+        lab_cfg = load_lab(lab)
     spec = robot_spec(robot, lab)
     made: list[Any] = []
     if spec == "sim":

@@ -14,8 +14,6 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Literal, Protocol
 
-from rich.markup import escape
-
 from teachingbot_cli.errors import TBError
 from teachingbot_cli.study.capture import WritingRequest
 from teachingbot_cli.study.config import QuestionnaireConfig
@@ -101,6 +99,14 @@ def typed_path(text: str) -> Path:
     return next((p for p in paths if p.is_file()), paths[0] if paths else Path(raw))
 
 
+def escape(text: str) -> str:
+    """``rich.markup.escape``: rich is imported only by a session with a terminal operator (a
+    simulated participant's session has none and need not load it)."""
+    from rich.markup import escape as rich_escape
+
+    return rich_escape(text)
+
+
 class ConsoleOperator:
     """Prompts on the terminal (rich). Enter continues; p pauses; s skips; a aborts.
 
@@ -109,7 +115,8 @@ class ConsoleOperator:
     started without one, or it went away) nobody can answer: the session stops as aborted, with
     what was recorded kept, and says so."""
 
-    KEYS = escape("[Enter] go, [p]ause, [s]kip, [a]bort")
+    #: the keys, escaped as ``rich.markup.escape`` does (tested)
+    KEYS = r"[Enter] go, \[p]ause, \[s]kip, \[a]bort"
 
     def __init__(self, console=None):
         from rich.console import Console
