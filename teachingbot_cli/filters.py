@@ -27,7 +27,9 @@ def gaussian_1d(x: np.ndarray, sigma: float, truncate: float = 4.0) -> np.ndarra
     padded = np.concatenate([np.repeat(x[:1], radius, axis=0), x,
                              np.repeat(x[-1:], radius, axis=0)])
     out = padded[radius:radius + n] * weights[radius]
+    pair = np.empty_like(out)  # each pair's terms are summed and weighted here, in place
     for j in range(radius, 0, -1):  # outermost pair first, as scipy's symmetric correlation
-        out = out + (padded[radius - j:radius - j + n] + padded[radius + j:radius + j + n]) \
-            * weights[radius + j]
+        np.add(padded[radius - j:radius - j + n], padded[radius + j:radius + j + n], out=pair)
+        pair *= weights[radius + j]
+        out += pair
     return out
