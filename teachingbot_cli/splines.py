@@ -94,6 +94,14 @@ class CubicSpline:
         """The ``nu``-th derivative at ``x``: each point's piece (the last whose breakpoint is
         ≤ x, the end pieces continued outside), its local coordinate s = x − xᵢ, and the sum
         over the powers term by term from the constant up, as ``PPoly``'s compiled loop."""
+        return self.derivatives(x, (nu,))[0]
+
+    def derivatives(self, x, orders: tuple[int, ...]) -> tuple[np.ndarray, ...]:
+        """``tuple(self(x, nu) for nu in orders)``, bit for bit, with the pieces looked up and
+        their coefficients gathered once for all orders (a stroke's grid takes three)."""
+        for nu in orders:
+            if nu < 0:
+                raise ValueError(f"spline derivative order nu = {nu!r}: must be >= 0")
         x = np.asarray(x)
         shape = x.shape
         xs = np.ascontiguousarray(x.ravel(), dtype=np.float64)
@@ -101,24 +109,26 @@ class CubicSpline:
         np.clip(i, 0, len(self.x) - 2, out=i)
         tail = self.c.shape[2:]
         s = (xs - self.x[i]).reshape((-1,) + (1,) * len(tail))
-        c0, c1, c2, c3 = (self.c[k, i] for k in range(4))
-        if nu == 0:
-            out = 0.0 + c3
-            out = out + c2 * s
-            ss = s * s
-            out = out + c1 * ss
-            out = out + c0 * (ss * s)
-        elif nu == 1:
-            out = 0.0 + c2
-            out = out + c1 * s * 2.0
-            out = out + c0 * (s * s) * 3.0
-        elif nu == 2:
-            out = 0.0 + c1 * 2.0
-            out = out + c0 * s * 6.0
-        elif nu == 3:
-            out = 0.0 + c0 * 6.0
-        elif nu > 3:
-            out = np.zeros_like(c0)
-        else:
-            raise ValueError(f"spline derivative order nu = {nu!r}: must be >= 0")
-        return out.reshape(shape + tail)
+        c0, c1, c2, c3 = self.c[:, i]
+        return tuple(_power_sum(c0, c1, c2, c3, s, nu).reshape(shape + tail) for nu in orders)
+
+
+def _power_sum(c0, c1, c2, c3, s, nu: int) -> np.ndarray:
+    """The ``nu``-th derivative of c0·s³ + c1·s² + c2·s + c3, term by term from the constant
+    up (``PPoly``'s order of operations)."""
+    if nu == 0:
+        out = 0.0 + c3
+        out = out + c2 * s
+        ss = s * s
+        out = out + c1 * ss
+        return out + c0 * (ss * s)
+    if nu == 1:
+        out = 0.0 + c2
+        out = out + c1 * s * 2.0
+        return out + c0 * (s * s) * 3.0
+    if nu == 2:
+        out = 0.0 + c1 * 2.0
+        return out + c0 * s * 6.0
+    if nu == 3:
+        return 0.0 + c0 * 6.0
+    return np.zeros_like(c0)

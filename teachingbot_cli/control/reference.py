@@ -307,9 +307,9 @@ class _Grid:
         if warp is None:
             self.u, self.w1, self.w2, self.w3 = self.s, None, None, None
         else:
-            self.u = np.clip(warp(self.s), 0.0, 1.0)
-            self.w1, self.w2, self.w3 = warp(self.s, 1), warp(self.s, 2), warp(self.s, 3)
-        self.p1, self.p2, self.p3 = spline(self.u, 1), spline(self.u, 2), spline(self.u, 3)
+            u, self.w1, self.w2, self.w3 = warp.derivatives(self.s, (0, 1, 2, 3))
+            self.u = np.clip(u, 0.0, 1.0)
+        self.p1, self.p2, self.p3 = spline.derivatives(self.u, (1, 2, 3))
         self.last = None
 
     def prefix(self, n: int) -> _Grid:
