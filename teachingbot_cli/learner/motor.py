@@ -57,13 +57,16 @@ def minimum_jerk(tau: np.ndarray) -> np.ndarray:
 
 def phase_of_time(stroke: np.ndarray, tau: np.ndarray, slowdown: float) -> np.ndarray:
     """Arc-length phase φ ∈ [0, 1] reached at normalised time τ ∈ [0, 1] (see module doc)."""
-    kappa = curvature(stroke)
-    return warped_phase(stroke, tau, 1.0 + slowdown * np.cbrt(kappa * CURVATURE_LENGTH_M))
-
-
-def warped_phase(stroke: np.ndarray, tau: np.ndarray, density: np.ndarray) -> np.ndarray:
-    """φ(τ) = Λ⁻¹(u(τ)): minimum jerk u(τ) in the coordinate Λ(φ) ∝ ∫ density ds."""
     s = arc_length(stroke)
+    kappa = curvature(stroke, s)
+    return warped_phase(stroke, tau, 1.0 + slowdown * np.cbrt(kappa * CURVATURE_LENGTH_M), s)
+
+
+def warped_phase(stroke: np.ndarray, tau: np.ndarray, density: np.ndarray,
+                 s: np.ndarray | None = None) -> np.ndarray:
+    """φ(τ) = Λ⁻¹(u(τ)): minimum jerk u(τ) in the coordinate Λ(φ) ∝ ∫ density ds (``s``: the
+    stroke's arc length, if made already)."""
+    s = arc_length(stroke) if s is None else s
     if s[-1] <= 0:
         return tau.copy()
     seg = 0.5 * (density[1:] + density[:-1]) * np.diff(s)
