@@ -185,8 +185,17 @@ def test_an_injected_30_ms_pause_is_a_recorded_stop(lab_file, tiny_protocol, sim
         if gw.stop.rule == "robot_fault":  # the simulator's reflex, reported by libfranka
             assert "communication_constraints_violation" in gw.stop.message
         assert torque_steps(gw.tau, gw.tau_start).max() <= STEP_NM
-        with pytest.raises(Exception, match="recover"):
-            arm.move_to_tip(start)  # refused until recovered
-        assert arm.recover() == "Idle"
+        now = arm.state()
+        if gw.stop.rule == "robot_fault" or arm.fault or now["has_errors"]:
+            # the simulator's reflex (at once, or on the first command after our own stop)
+            with pytest.raises(Exception, match="recover"):
+                arm.move_to_tip(start)  # refused until recovered
+            assert arm.recover() == "Idle"
+        else:
+            # our own gap stop acted and ramped the torque down, and the simulator let it (a
+            # stall just at its deadline does not always trip it): nothing to recover
+            assert gw.stop.rule == "tick_gap" and gw.n > 301, (gw.n, gw.events)
+            assert now["mode"] == "Idle", now["mode"]
+            arm.move_to_tip(start)
         gw = run_guided_writing(arm, ref, settings=st)  # and it writes again
         assert gw.completed, gw.stop
