@@ -98,45 +98,11 @@ def curvature(curve: np.ndarray, s: np.ndarray | None = None) -> np.ndarray:
     s = arc_length(curve) if s is None else s
     if s[-1] <= 0 or len(curve) < 3:
         return np.zeros(len(curve))
-    along = _Gradient(s)
-    d1 = along(np.asarray(curve))
-    d2 = along(d1)
+    d1 = np.gradient(curve, s, axis=0)
+    d2 = np.gradient(d1, s, axis=0)
     num = np.abs(d1[:, 0] * d2[:, 1] - d1[:, 1] * d2[:, 0])
     den = np.maximum(np.linalg.norm(d1, axis=1), 1e-9) ** 3
     return num / den
-
-
-class _Gradient:
-    """``np.gradient(f, x, axis=0)`` (second-order central differences inside, one-sided at
-    the ends) for any ``f`` of ``len(x)`` rows of floats, bit for bit: the same expressions,
-    with the spacing's coefficients made once for every ``f`` along the same ``x``
-    (tests/learner/test_geometry_gradient.py)."""
-
-    def __init__(self, x: np.ndarray):
-        dx = np.diff(np.asarray(x))
-        if (dx == dx[0]).all():  # numpy's uniform-spacing case
-            self.uniform, self.dx_0, self.dx_n = True, dx[0], dx[0]
-            return
-        self.uniform, self.dx_0, self.dx_n = False, dx[0], dx[-1]
-        dx1, dx2 = dx[0:-1], dx[1:]
-        self.a = -(dx2) / (dx1 * (dx1 + dx2))
-        self.b = (dx2 - dx1) / (dx1 * dx2)
-        self.c = dx1 / (dx2 * (dx1 + dx2))
-
-    def __call__(self, f: np.ndarray) -> np.ndarray:
-        f = np.asarray(f)
-        if not np.issubdtype(f.dtype, np.inexact):
-            f = f.astype(np.float64)
-        out = np.empty_like(f)
-        if self.uniform:
-            out[1:-1] = (f[2:] - f[:-2]) / (2. * self.dx_0)
-        else:
-            shape = (-1,) + (1,) * (f.ndim - 1)
-            a, b, c = self.a.reshape(shape), self.b.reshape(shape), self.c.reshape(shape)
-            out[1:-1] = a * f[:-2] + b * f[1:-1] + c * f[2:]
-        out[0] = (f[1] - f[0]) / self.dx_0
-        out[-1] = (f[-1] - f[-2]) / self.dx_n
-        return out
 
 
 def rotation(theta: float) -> np.ndarray:
